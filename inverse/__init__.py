@@ -1,0 +1,1 @@
+"""inverse — damage identification from measured vehicle accelerations, built on vbijax."""

@@ -1,0 +1,44 @@
+"""Closed-form moving-load solutions used as references."""
+
+import numpy as np
+
+
+def fryba_deflection(x, t, *, length, EI, m, force, speed, n_terms=50):
+    """Deflection (m, up positive) of a simply supported undamped beam under a
+    downward constant force moving at ``speed`` from x = 0 at t = 0, while it is
+    on the span (Frýba 1972, eq. 1.18 by modal superposition).
+
+    q̈_j + ω_j² q_j = −(2F/mL)·sin(Ω_j t), Ω_j = jπv/L, ω_j = (jπ/L)²√(EI/m).
+    """
+    t = np.asarray(t, float)
+    w = np.zeros_like(t)
+    for j in range(1, n_terms + 1):
+        omega = (j * np.pi / length) ** 2 * np.sqrt(EI / m)
+        big = j * np.pi * speed / length
+        q = -(2 * force / (m * length)) / (omega**2 - big**2) * (np.sin(big * t) - big / omega * np.sin(omega * t))
+        w += q * np.sin(j * np.pi * x / length)
+    return w
+
+
+def yang_sprung_mass_acceleration(t, *, length, EI, m_beam, mass, stiffness, speed, gravity=9.81):
+    """Sprung-mass acceleration of Yang, Lin & Yau (2004): first bridge mode,
+    vehicle inertia neglected in the bridge (small mass ratio), zero start.
+
+    Contact displacement u_c = Δ/(1−S²)·sin(πvt/L)·[sin(πvt/L) − S·sin(ω_b t)],
+    Δ = −2·mass·g·L³/(π⁴EI), S = πv/(Lω_b); ÿ + ω_v² y = ω_v² u_c.
+    """
+    t = np.asarray(t, float)
+    wb = (np.pi / length) ** 2 * np.sqrt(EI / m_beam)
+    wv = np.sqrt(stiffness / mass)
+    om = np.pi * speed / length
+    S = om / wb
+    delta = -2 * mass * gravity * length**3 / (np.pi**4 * EI)
+    amp = delta / (2 * (1 - S * S))
+    # u_c = amp·[1 − cos(2 om t) − S cos((wb − om)t) + S cos((wb + om)t)]
+    terms = [(1.0, 0.0), (-1.0, 2 * om), (-S, wb - om), (S, wb + om)]
+    acc = np.zeros_like(t)
+    for c, w in terms:
+        # y'' + wv² y = wv² c cos(w t), y(0)=y'(0)=0 → y = c wv²/(wv²−w²)(cos wt − cos wv t)
+        y = c * wv**2 / (wv**2 - w**2) * (np.cos(w * t) - np.cos(wv * t))
+        acc += wv**2 * (amp * c * np.cos(w * t) - amp * y)
+    return acc

@@ -1,0 +1,114 @@
+"""Gradients against central differences, vmap against a loop, no retracing."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import vbijax as vb
+from vbijax._simulate import _run
+
+SMALL_BEAM = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=12, damping_ratio=0.03)
+
+
+@pytest.fixture(scope="module")
+def small_beam():
+    return vb.Beam.uniform(**SMALL_BEAM)
+
+
+def _loss_factors(beam, veh, factors, contact=None):
+    res = vb.simulate(beam.with_stiffness_factors(factors), veh, speed=12.0, dt=2e-3, contact=contact)
+    return jnp.sum(res.vehicle_acceleration**2) * 2e-3
+
+
+def _central(f, x, i, h):
+    """Fourth-order central difference (f(-2h) - 8f(-h) + 8f(h) - f(2h))/12h."""
+    e = jnp.zeros_like(x).at[i].set(h)
+    return (f(x - 2 * e) - 8 * f(x - e) + 8 * f(x + e) - f(x + 2 * e)) / (12 * h)
+
+
+@pytest.mark.parametrize("contact", [vb.LinearContact(), vb.SmoothContact()])
+def test_gradient_wrt_stiffness_factors(small_beam, hc_vehicle, contact):
+    f0 = vb.zone_factors(small_beam, 8.0, 12.0, 0.2)
+    fun = jax.jit(lambda f: _loss_factors(small_beam, hc_vehicle, f, contact))
+    g = jax.grad(fun)(f0)
+    # The loss carries ~1e-11 relative evaluation noise (cancellation in the
+    # accelerations over 1800 steps, eigh round-off): a fourth-order stencil at
+    # h = 4e-3 keeps its truncation (~h^4) and its noise (~1e-11/h) below 1e-6
+    # of the gradient's norm; the largest component is checked at 1e-6 relative.
+    scale = float(jnp.max(jnp.abs(g)))
+    for i in (0, 5, 9):
+        fd = float(_central(fun, f0, i, 4e-3))
+        assert abs(float(g[i]) - fd) <= 1e-6 * scale, (i, float(g[i]), fd)
+    k = int(jnp.argmax(jnp.abs(g)))
+    assert float(g[k]) == pytest.approx(float(_central(fun, f0, k, 4e-3)), rel=1e-6)
+
+
+def test_gradient_wrt_vehicle_parameters(small_beam, hc_vehicle):
+    names = ("body_mass", "front_suspension_stiffness", "rear_tyre_stiffness", "pitch_inertia")
+
+    def fun(params):
+        veh = vb.HalfCar(**{**{k: getattr(hc_vehicle, k) for k in hc_vehicle.__dataclass_fields__}, **params})
+        res = vb.simulate(small_beam, veh, speed=12.0, dt=2e-3)
+        return jnp.sum(res.vehicle_acceleration[:, :2] ** 2) * 2e-3 + jnp.sum(res.bridge_displacement(10.65) ** 2)
+
+    p0 = {k: jnp.asarray(float(getattr(hc_vehicle, k))) for k in names}
+    g = jax.jit(jax.grad(fun))(p0)
+    f = jax.jit(fun)
+    for k in names:
+        h = 1e-5 * float(p0[k])
+        fd = (f({**p0, k: p0[k] + h}) - f({**p0, k: p0[k] - h})) / (2 * h)
+        assert float(g[k]) == pytest.approx(float(fd), rel=1e-6), k
+
+
+def test_gradient_wrt_speed(small_beam, hc_vehicle):
+    def fun(speed):
+        res = vb.simulate(small_beam, hc_vehicle, speed=speed, dt=2e-3, duration=2.5)
+        return jnp.sum(res.bridge_displacement(10.65) ** 2)
+
+    g = jax.grad(fun)(12.0)
+    fd = (fun(12.0 + 1e-4) - fun(12.0 - 1e-4)) / 2e-4
+    assert float(g) == pytest.approx(float(fd), rel=1e-6)
+
+
+def test_vmap_over_damage_equals_loop(small_beam, hc_vehicle):
+    keys = jax.random.split(jax.random.PRNGKey(0), 8)
+    factors = jnp.stack([1 - 0.4 * jax.random.uniform(k, (12,)) for k in keys])
+
+    def acc(f):
+        return vb.simulate(small_beam.with_stiffness_factors(f), hc_vehicle, speed=12.0, dt=2e-3).vehicle_acceleration
+
+    batched = jax.vmap(acc)(factors)
+    looped = jnp.stack([acc(f) for f in factors])
+    np.testing.assert_allclose(batched, looped, rtol=1e-10, atol=1e-12)
+
+
+def test_vmap_over_speed_and_vehicle_mass(small_beam, hc_vehicle):
+    import dataclasses
+
+    speeds = jnp.array([8.0, 10.0, 12.0])
+    masses = jnp.array([11000.0, 12404.0, 13000.0])
+
+    def run(s, m):
+        veh = dataclasses.replace(hc_vehicle, body_mass=m)
+        return vb.simulate(small_beam, veh, speed=s, dt=2e-3, duration=3.4).bridge_displacement(10.65)
+
+    batched = jax.vmap(run)(speeds, masses)
+    for i in range(3):
+        np.testing.assert_allclose(batched[i], run(speeds[i], masses[i]), rtol=1e-10, atol=1e-15)
+
+
+def test_second_call_does_not_retrace(small_beam, hc_vehicle):
+    vb.simulate(small_beam, hc_vehicle, speed=12.0, dt=2e-3)
+    before = _run._cache_size()
+    for loss in (0.1, 0.3):
+        f = vb.zone_factors(small_beam, 5.0, 9.0, loss)
+        vb.simulate(small_beam.with_stiffness_factors(f), dataclasses_replace_mass(hc_vehicle, 12000.0 + loss),
+                    speed=12.0, dt=2e-3)
+    assert _run._cache_size() == before
+
+
+def dataclasses_replace_mass(veh, m):
+    import dataclasses
+
+    return dataclasses.replace(veh, body_mass=m)

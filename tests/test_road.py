@@ -1,0 +1,57 @@
+"""Road profiles: ISO 8608 spectral method, interpolation, tyre-patch filter."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import vbijax as vb
+
+
+def test_iso8608_amplitudes_follow_the_class_psd():
+    # With the band starting at Δn = 1/L, every harmonic falls on a DFT bin of
+    # the profile over [0, L): its amplitude must be √(2 G_d(n) Δn) exactly.
+    L, dx = 50.0, 0.01
+    road = vb.iso8608(jax.random.PRNGKey(1), "C", length=L, dx=dx, band=(1 / L, 5.0))
+    r = np.asarray(road.elevation)[:-1]
+    amp = 2 * np.abs(np.fft.rfft(r)) / r.size
+    n = np.arange(1, int(round(5.0 * L)) + 1) / L
+    expected = np.sqrt(2 * vb.ISO8608_GD["C"] * (n / 0.1) ** -2.0 / L)
+    np.testing.assert_allclose(amp[1: n.size + 1], expected, rtol=1e-9)
+    assert amp[n.size + 2:].max() < 1e-12
+
+
+def test_iso8608_classes_scale_by_four_and_seed_value():
+    gd = [vb.ISO8608_GD[c] for c in "ABCDEFGH"]
+    np.testing.assert_allclose(np.array(gd[1:]) / np.array(gd[:-1]), 4.0)
+    key = jax.random.PRNGKey(0)
+    a = vb.iso8608(key, "A", length=30.0)
+    seed = vb.iso8608(key, "A", length=30.0, gd=32e-6)
+    np.testing.assert_allclose(seed.elevation, a.elevation * math.sqrt(2.0), rtol=1e-12)
+
+
+def test_profile_interpolation_and_slope():
+    x = jnp.linspace(0.0, 10.0, 11)
+    p = vb.Profile(x, 0.01 * x**2)
+    assert float(p(2.5)) == pytest.approx(0.01 * (4 + 9) / 2)
+    assert float(p.slope(2.5)) == pytest.approx(0.01 * (9 - 4))
+
+
+def test_moving_average_of_a_sinusoid_is_a_sinc():
+    wavelength, patch = 2.0, 0.3
+    x = jnp.linspace(0.0, 20.0, 20001)
+    p = vb.Profile(x, jnp.sin(2 * jnp.pi * x / wavelength)).moving_average(patch)
+    k = math.pi * patch / wavelength
+    inner = (x > 1.0) & (x < 19.0)
+    expected = jnp.sin(2 * jnp.pi * x / wavelength) * math.sin(k) / k
+    np.testing.assert_allclose(p.elevation[inner], expected[inner], atol=1e-6)
+
+
+def test_road_moves_the_vehicle(hc_beam, hc_vehicle):
+    smooth = vb.simulate(hc_beam, hc_vehicle, speed=10.0)
+    road = vb.iso8608(jax.random.PRNGKey(0), "A", length=40.0, start=-10.0)
+    rough = vb.simulate(hc_beam, hc_vehicle, speed=10.0, road=road)
+    assert float(jnp.std(rough.vehicle_acceleration[:, 0])) > 3 * float(jnp.std(smooth.vehicle_acceleration[:, 0]))
+    np.testing.assert_allclose(rough.road_elevation[:, 0], road(rough.axle_position[:, 0]))

@@ -1,0 +1,23 @@
+"""vbijax — differentiable vehicle–bridge interaction on JAX.
+
+Beam (Euler–Bernoulli, Hermite elements), vehicles (moving force, sprung
+mass, quarter car, half car, generic linear), roads (smooth, profile, ISO
+8608), contact (linear, smoothed unilateral) and HHT-α / Newmark time
+integration in one differentiable, vmappable ``lax.scan``.
+"""
+
+from ._beam import Beam, Support, zone_factors
+from ._contact import LinearContact, SmoothContact
+from ._integrator import HHT, Newmark
+from ._road import ISO8608_GD, Profile, iso8608
+from ._simulate import Result, simulate
+from ._spectrum import amplitude_spectrum, spectral_peak
+from ._vehicle import HalfCar, LinearVehicle, MovingForce, MovingVehicle, QuarterCar, SprungMass
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Beam", "Support", "zone_factors", "LinearContact", "SmoothContact", "HHT", "Newmark", "ISO8608_GD",
+    "Profile", "iso8608", "Result", "simulate", "amplitude_spectrum", "spectral_peak", "HalfCar",
+    "LinearVehicle", "MovingForce", "MovingVehicle", "QuarterCar", "SprungMass", "__version__",
+]

@@ -1,0 +1,391 @@
+"""Euler–Bernoulli beam: 2-node Hermite elements, supports, modes, damage.
+
+Each node carries a deflection ``w`` (m, up positive) and a rotation
+``θ = dw/dx`` (rad); global DOF ``2i`` is the deflection of node ``i`` and
+``2i + 1`` its rotation. Element matrices are the classical cubic-Hermite
+ones (Przemieniecki 1968): stiffness ``EI/l³·[12, 6l, −12, 6l; …]`` and the
+consistent mass ``ml/420·[156, 22l, 54, −13l; …]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _validate as v
+
+
+def hermite(xi, le):
+    """Cubic Hermite shape functions of a beam element.
+
+    ``xi = (x − x_e)/le`` in [0, 1]; returns ``(..., 4)`` weights for the
+    element DOFs (w₁, θ₁, w₂, θ₂) so that ``w(x) = N·d_e``.
+    """
+    xi2 = xi * xi
+    xi3 = xi2 * xi
+    return jnp.stack(
+        [1.0 - 3.0 * xi2 + 2.0 * xi3, le * (xi - 2.0 * xi2 + xi3), 3.0 * xi2 - 2.0 * xi3, le * (xi3 - xi2)],
+        axis=-1,
+    )
+
+
+def _element_stiffness(ei, le):
+    """(n_el, 4, 4) element stiffness for per-element ``EI`` (N·m²)."""
+    k = jnp.array(
+        [[12.0, 6.0, -12.0, 6.0], [6.0, 4.0, -6.0, 2.0], [-12.0, -6.0, 12.0, -6.0], [6.0, 2.0, -6.0, 4.0]]
+    )
+    # Rotational DOFs carry one power of le each.
+    s = jnp.array([1.0, le, 1.0, le])
+    scale = jnp.outer(s, s) / le**3
+    return ei[:, None, None] * (k * scale)[None]
+
+
+def _element_mass(m, le):
+    """(n_el, 4, 4) consistent element mass for per-element mass per length (kg/m)."""
+    k = jnp.array(
+        [[156.0, 22.0, 54.0, -13.0], [22.0, 4.0, 13.0, -3.0], [54.0, 13.0, 156.0, -22.0], [-13.0, -3.0, -22.0, 4.0]]
+    )
+    s = jnp.array([1.0, le, 1.0, le])
+    scale = jnp.outer(s, s) * le / 420.0
+    return m[:, None, None] * (k * scale)[None]
+
+
+def _assemble(element_matrices, n_elements):
+    n_dof = 2 * (n_elements + 1)
+    dofs = 2 * np.arange(n_elements)[:, None] + np.arange(4)[None, :]
+    rows = np.broadcast_to(dofs[:, :, None], (n_elements, 4, 4))
+    cols = np.broadcast_to(dofs[:, None, :], (n_elements, 4, 4))
+    return jnp.zeros((n_dof, n_dof), element_matrices.dtype).at[rows, cols].add(element_matrices)
+
+
+@partial(jax.tree_util.register_dataclass, data_fields=["vertical_stiffness", "rotational_stiffness"],
+         meta_fields=["position", "vertical_rigid", "rotational_rigid"])
+@dataclasses.dataclass(frozen=True)
+class Support:
+    """A support at ``position`` (m from the left end).
+
+    Each direction is either rigid (an exact constraint; the support must then
+    sit on a node) or an elastic spring of ``vertical_stiffness`` (N/m) /
+    ``rotational_stiffness`` (N·m/rad) that may sit anywhere: its stiffness
+    enters as ``k·N(x)ᵀN(x)`` through the Hermite shape functions.
+    """
+
+    position: float
+    vertical_rigid: bool = True
+    rotational_rigid: bool = False
+    vertical_stiffness: object = 0.0
+    rotational_stiffness: object = 0.0
+
+    @classmethod
+    def pinned(cls, position) -> "Support":
+        """Deflection fixed, rotation free. ``position`` in m, or ``"end"``."""
+        return cls(_position(position), True, False, 0.0, 0.0)
+
+    roller = pinned  # a 2-D bending beam carries no axial DOF: a roller acts as a pin
+
+    @classmethod
+    def fixed(cls, position) -> "Support":
+        """Deflection and rotation fixed (clamped)."""
+        return cls(_position(position), True, True, 0.0, 0.0)
+
+    @classmethod
+    def spring(cls, position: float, vertical: float = 0.0, rotational: float = 0.0) -> "Support":
+        """Elastic support: vertical spring (N/m) and rotational spring (N·m/rad)."""
+        v.check_nonnegative("Support.vertical", vertical)
+        v.check_nonnegative("Support.rotational", rotational)
+        return cls(_position(position), False, False, v.as_float(vertical), v.as_float(rotational))
+
+
+def _position(position):
+    if isinstance(position, str):
+        if position != "end":
+            raise ValueError(f"supports: position must be a number (m) or 'end', got {position!r}")
+        return position
+    return float(position)
+
+
+_SHORTHANDS = {"pinned": Support.pinned, "roller": Support.roller, "fixed": Support.fixed}
+
+
+def _support_from_spec(spec) -> Support:
+    if isinstance(spec, Support):
+        return spec
+    if isinstance(spec, tuple) and len(spec) == 2 and isinstance(spec[0], str):
+        kind, pos = spec
+        if kind not in _SHORTHANDS:
+            raise ValueError(f"supports: unknown support kind {kind!r}; allowed: {sorted(_SHORTHANDS)}")
+        return _SHORTHANDS[kind](pos)
+    raise ValueError(f"supports: each entry must be a vb.Support or a (kind, position) pair, got {spec!r}")
+
+
+@partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["length", "flexural_rigidity", "mass_per_length", "damping_ratio", "stiffness_factors", "supports"],
+    meta_fields=["n_elements", "support_locations"],
+)
+@dataclasses.dataclass(frozen=True)
+class Beam:
+    """A straight Euler–Bernoulli beam (the bridge) of equal-length elements.
+
+    Fields (SI): ``length`` (m); ``flexural_rigidity`` EI per element
+    (N·m², ``(n_elements,)``); ``mass_per_length`` per element (kg/m);
+    ``damping_ratio`` ξ of the Rayleigh damping fitted to modes 1 and 2 of the
+    undamaged beam (seed eq. 8.3–8.4); ``stiffness_factors`` the damage, an EI
+    multiplier in (0, 1] per element; ``supports`` a tuple of
+    :class:`Support`. Static: ``n_elements`` and ``support_locations``, each
+    support as (element, ξ) so that supports stay at the same fraction of the
+    span when the length is traced.
+
+    Build it with :meth:`uniform` or :meth:`from_elements`, which validate.
+    """
+
+    length: object
+    flexural_rigidity: object
+    mass_per_length: object
+    damping_ratio: object
+    stiffness_factors: object
+    supports: tuple
+    n_elements: int
+    support_locations: tuple
+
+    # ------------------------------------------------------------------ build
+    @classmethod
+    def from_elements(cls, length, flexural_rigidity, mass_per_length, damping_ratio=0.0, supports=None) -> "Beam":
+        """Beam with per-element EI (N·m²) and mass per length (kg/m) arrays."""
+        ei = v.as_float(flexural_rigidity)
+        m = v.as_float(mass_per_length)
+        if ei.ndim != 1 or ei.shape[0] < 1:
+            raise ValueError(f"flexural_rigidity: must be a 1-D array of length n_elements >= 1, got shape {ei.shape}")
+        n = ei.shape[0]
+        m = jnp.broadcast_to(m, (n,)) if m.ndim == 0 else m
+        v.check_shape("mass_per_length", m, (n,))
+        v.check_positive("length", length)
+        v.check_positive("flexural_rigidity", ei)
+        v.check_positive("mass_per_length", m)
+        v.check_range("damping_ratio", damping_ratio, 0.0, 1.0, high_open=True)
+        if supports is None:
+            supports = (Support.pinned(0.0), Support.pinned("end"))
+        supports = tuple(_support_from_spec(s) for s in supports)
+        locations = tuple(_locate_support(s, length, n) for s in supports)
+        supports = tuple(dataclasses.replace(s, position=_position_value(s, length)) for s in supports)
+        if not supports:
+            raise ValueError("supports: at least one support is needed")
+        beam = cls(v.as_float(length), ei, m, v.as_float(damping_ratio), jnp.ones(n, ei.dtype), supports, n, locations)
+        if v.is_concrete(beam):
+            beam._check_stable()
+        return beam
+
+    @classmethod
+    def uniform(cls, length, E, I, mass_per_length, n_elements, damping_ratio=0.0, supports=None) -> "Beam":
+        """Prismatic beam: modulus ``E`` (Pa), second moment ``I`` (m⁴), mass per length (kg/m).
+
+        ``supports`` defaults to simply supported at both ends; give a list of
+        :class:`Support` or ``(kind, position)`` pairs with kind in
+        pinned/roller/fixed; interior supports make a continuous beam.
+        """
+        n = v.check_int("n_elements", n_elements, 1)
+        v.check_positive("E", E)
+        v.check_positive("I", I)
+        v.check_positive("mass_per_length", mass_per_length)
+        ei = jnp.full((n,), v.as_float(E) * v.as_float(I))
+        return cls.from_elements(length, ei, jnp.full((n,), v.as_float(mass_per_length)), damping_ratio, supports)
+
+    def with_stiffness_factors(self, factors) -> "Beam":
+        """The same beam with EI multiplied per element by ``factors`` (n_elements,) in (0, 1]."""
+        f = v.as_float(factors)
+        v.check_shape("stiffness_factors", f, (self.n_elements,))
+        v.check_range("stiffness_factors", f, 0.0, 1.0, low_open=True)
+        return dataclasses.replace(self, stiffness_factors=f)
+
+    def _check_stable(self) -> None:
+        omega2 = np.asarray(self._eigen(self.flexural_rigidity)[0])
+        if omega2[0] <= 1e-12 * max(omega2[-1], 1.0):
+            raise ValueError(
+                "supports: the beam is a mechanism (a rigid-body mode is left free); "
+                "add supports or spring stiffness"
+            )
+
+    # ------------------------------------------------------------- geometry
+    @property
+    def element_length(self):
+        return self.length / self.n_elements
+
+    @property
+    def node_positions(self):
+        """(n_elements + 1,) node coordinates, m."""
+        return jnp.linspace(0.0, 1.0, self.n_elements + 1) * self.length
+
+    @property
+    def n_dof(self) -> int:
+        return 2 * (self.n_elements + 1)
+
+    @property
+    def free_dofs(self) -> np.ndarray:
+        """Global DOFs left after the rigid support constraints."""
+        fixed = set()
+        for s, (e, xi) in zip(self.supports, self.support_locations):
+            node = e + int(round(xi))
+            if s.vertical_rigid:
+                fixed.add(2 * node)
+            if s.rotational_rigid:
+                fixed.add(2 * node + 1)
+        return np.array([d for d in range(self.n_dof) if d not in fixed], dtype=np.int32)
+
+    # ------------------------------------------------------------- matrices
+    def stiffness_matrix(self, flexural_rigidity=None):
+        """(n_dof, n_dof) global stiffness (before constraints), support springs included."""
+        ei = self.flexural_rigidity * self.stiffness_factors if flexural_rigidity is None else flexural_rigidity
+        le = self.element_length
+        k = _assemble(_element_stiffness(ei, le), self.n_elements)
+        for s, (e, xi) in zip(self.supports, self.support_locations):
+            n = hermite(jnp.asarray(xi, k.dtype), le)
+            dofs = 2 * e + np.arange(4)
+            if not s.vertical_rigid:
+                k = k.at[dofs[:, None], dofs[None, :]].add(s.vertical_stiffness * jnp.outer(n, n))
+            if not s.rotational_rigid:
+                dn = _hermite_slope(jnp.asarray(xi, k.dtype), le)
+                k = k.at[dofs[:, None], dofs[None, :]].add(s.rotational_stiffness * jnp.outer(dn, dn))
+        return k
+
+    def mass_matrix(self):
+        """(n_dof, n_dof) consistent global mass."""
+        return _assemble(_element_mass(self.mass_per_length, self.element_length), self.n_elements)
+
+    def _eigen(self, flexural_rigidity=None):
+        """Generalised eigenproblem ``K φ = ω² M φ`` on the free DOFs.
+
+        Returns ω² (n_free,) ascending and mass-normalised ``Φ`` on all DOFs
+        (n_dof, n_free), zero rows at constrained DOFs.
+        """
+        free = self.free_dofs
+        k = self.stiffness_matrix(flexural_rigidity)[np.ix_(free, free)]
+        m = self.mass_matrix()[np.ix_(free, free)]
+        chol = jnp.linalg.cholesky(m)
+        a = jax.scipy.linalg.solve_triangular(chol, k, lower=True)
+        a = jax.scipy.linalg.solve_triangular(chol, a.T, lower=True)
+        a = 0.5 * (a + a.T)
+        omega2, vecs = jnp.linalg.eigh(a)
+        phi_free = jax.scipy.linalg.solve_triangular(chol.T, vecs, lower=False)
+        phi = jnp.zeros((self.n_dof, free.size), phi_free.dtype).at[free].set(phi_free)
+        return omega2, phi
+
+    def modes(self, n_modes=None):
+        """Angular frequencies ω (rad/s, ascending) and mass-normalised mode shapes.
+
+        Returns ``(omega (n,), phi (n_dof, n))`` with ``φᵀMφ = I``; n defaults
+        to all free DOFs.
+        """
+        omega2, phi = self._eigen()
+        n = omega2.shape[0] if n_modes is None else n_modes
+        return jnp.sqrt(jnp.maximum(omega2[:n], 0.0)), phi[:, :n]
+
+    def natural_frequencies(self, n_modes=None):
+        """First ``n_modes`` natural frequencies in Hz, ascending."""
+        if n_modes is not None:
+            v.check_int("n_modes", n_modes, 1)
+            if n_modes > self.free_dofs.size:
+                raise ValueError(f"n_modes: must be <= {self.free_dofs.size} (free DOFs), got {n_modes}")
+        return self.modes(n_modes)[0] / (2.0 * math.pi)
+
+    def mode_shapes(self, x, n_modes=None):
+        """Mass-normalised mode shapes at positions ``x`` (m): ``(len(x), n_modes)``."""
+        _, phi = self.modes(n_modes)
+        return interpolate(phi, jnp.atleast_1d(v.as_float(x)), self.length, self.n_elements)
+
+    def rayleigh_coefficients(self):
+        """(α_R, β_R) from ξ and the undamaged ω₁, ω₂ (seed eq. 8.3–8.4).
+
+        ``C = α_R M + β_R K``. The coefficients are a property of the material
+        and stay those of the healthy beam when stiffness factors change.
+        """
+        omega2, _ = self._eigen(self.flexural_rigidity)
+        w1 = jnp.sqrt(omega2[0])
+        w2 = jnp.sqrt(omega2[1]) if omega2.shape[0] > 1 else w1
+        alpha = self.damping_ratio * 2.0 * w1 * w2 / (w1 + w2)
+        beta = self.damping_ratio * 2.0 / (w1 + w2)
+        return alpha, beta
+
+    def static_deflection(self, x_load, force, x):
+        """Deflection (m, up positive) at ``x`` under a downward point ``force`` (N) at ``x_load``."""
+        free = self.free_dofs
+        k = self.stiffness_matrix()[np.ix_(free, free)]
+        e, xi = locate(jnp.asarray(x_load, float), self.length, self.n_elements)
+        n = hermite(xi, self.element_length)
+        f = jnp.zeros(self.n_dof).at[2 * e + jnp.arange(4)].add(-force * n)
+        d = jnp.zeros(self.n_dof).at[free].set(jnp.linalg.solve(k, f[free]))
+        return interpolate(d[:, None], jnp.atleast_1d(jnp.asarray(x, float)), self.length, self.n_elements)[:, 0]
+
+
+def _hermite_slope(xi, le):
+    """d/dx of the Hermite shape functions."""
+    xi2 = xi * xi
+    return jnp.stack(
+        [(-6.0 * xi + 6.0 * xi2) / le, 1.0 - 4.0 * xi + 3.0 * xi2, (6.0 * xi - 6.0 * xi2) / le, 3.0 * xi2 - 2.0 * xi],
+        axis=-1,
+    )
+
+
+def _position_value(s: Support, length):
+    if isinstance(s.position, str):
+        return v.concrete_float(length) if v.is_concrete(length) else s.position
+    return s.position
+
+
+def _locate_support(s: Support, length, n: int):
+    if isinstance(s.position, str):
+        return (n - 1, 1.0)
+    pos = float(s.position)
+    if not v.is_concrete(length):
+        raise ValueError("supports: positions other than the ends need a concrete beam length")
+    L = v.concrete_float(length)
+    if not (math.isfinite(pos) and 0.0 <= pos <= L):
+        raise ValueError(f"supports: position must lie in [0, {L:g}] m, got {pos!r}")
+    le = L / n
+    rigid = s.vertical_rigid or s.rotational_rigid
+    if rigid:
+        if not v.isclose_to_grid(pos, le):
+            raise ValueError(
+                f"supports: a rigid support must sit on a node (multiples of {le:g} m), got position {pos!r}"
+            )
+        node = int(round(pos / le))
+        return (min(node, n - 1), float(node - min(node, n - 1)))
+    e = min(int(pos // le), n - 1)
+    return (e, pos / le - e)
+
+
+def locate(x, length, n_elements):
+    """Element index and local coordinate ξ ∈ [0, 1] of positions ``x``."""
+    le = length / n_elements
+    s = x / le
+    e = jnp.clip(jnp.floor(s), 0, n_elements - 1).astype(jnp.int32)
+    return e, jnp.clip(s - e, 0.0, 1.0)
+
+
+def interpolate(nodal, x, length, n_elements):
+    """Hermite interpolation of nodal fields ``(n_dof, k)`` at positions ``x`` → ``(len(x), k)``."""
+    e, xi = locate(x, length, n_elements)
+    n = hermite(xi, length / n_elements)  # (nx, 4)
+    rows = nodal[2 * e[:, None] + jnp.arange(4)[None, :]]  # (nx, 4, k)
+    return jnp.einsum("xa,xak->xk", n, rows)
+
+
+def zone_factors(beam: Beam, start, end, loss):
+    """Stiffness factors for an EI loss ``loss`` ∈ [0, 1) over ``[start, end]`` (m).
+
+    Each element's factor is ``1 − loss·(overlap length / element length)``,
+    so zones need not fall on nodes. Returns ``(n_elements,)``.
+    """
+    v.check_range("loss", loss, 0.0, 1.0, high_open=True)
+    L = v.concrete_float(beam.length)
+    if L is not None and v.is_concrete((start, end)):
+        if not (0.0 <= float(start) < float(end) <= L):
+            raise ValueError(f"start/end: need 0 <= start < end <= {L:g} m, got start={start!r}, end={end!r}")
+    nodes = beam.node_positions
+    lo, hi = nodes[:-1], nodes[1:]
+    overlap = jnp.clip(jnp.minimum(hi, end) - jnp.maximum(lo, start), 0.0, None)
+    return 1.0 - loss * overlap / beam.element_length

@@ -1,0 +1,142 @@
+"""Tyre–surface contact laws and the per-step contact solve.
+
+At each axle the tyre compression is ``δ = δ_s + s`` with ``δ_s`` the static
+compression and ``s = w(x_c) + r(x_c) − L·y`` the change of the gap: beam
+deflection at the contact point (Hermite interpolation) plus road elevation
+minus the displacement of the top of the tyre. The tyre force ``P``
+(compression positive) acts downward on the beam through the same Hermite
+shape functions and upward on the vehicle.
+
+* :class:`LinearContact` — bilateral spring–damper, ``P = k δ + c δ̇``; the
+  wheel is always attached (tension is possible and flagged).
+* :class:`SmoothContact` — unilateral, the wheel may lift off. The force is a
+  softplus-smoothed ``max(k δ + c δ̇, 0)``:
+  ``P = ε·softplus((k δ + c δ̇)/ε)`` with ``ε = k·ℓ`` and ``ℓ`` the smoothing
+  length (m); it differs from the linear law by at most ``ε·ln 2`` at the
+  kink and by ``≈ ε·exp(−δ/ℓ)`` in firm contact, and is smooth everywhere so
+  that gradients exist through lift-off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+
+from . import _validate as v
+
+
+@partial(jax.tree_util.register_dataclass, data_fields=[], meta_fields=[])
+@dataclasses.dataclass(frozen=True)
+class LinearContact:
+    """Bilateral linear tyre: ``P = k δ + c δ̇`` (N), always in contact."""
+
+    linear = True
+
+    def force(self, delta, delta_dot, k, c):
+        return k * delta + c * delta_dot
+
+    def tangent(self, delta, delta_dot, k, c):
+        """(∂P/∂δ, ∂P/∂δ̇)."""
+        return k + 0.0 * delta, c + 0.0 * delta_dot
+
+    def static_compression(self, load, k):
+        """Compression δ_s (m) that carries ``load`` (N) at rest."""
+        return load / k
+
+
+@partial(jax.tree_util.register_dataclass, data_fields=["smoothing_length"], meta_fields=["iterations"])
+@dataclasses.dataclass(frozen=True)
+class SmoothContact:
+    """Unilateral tyre with a softplus-smoothed lift-off (see module docstring).
+
+    ``smoothing_length`` ℓ (m): width of the smoothed kink, small against the
+    static tyre compression (default 0.1 mm). ``iterations``: Newton
+    iterations of the per-step contact solve (fixed, so the step stays
+    reverse-differentiable; the final residual is reported).
+    """
+
+    smoothing_length: object = 1e-4
+    iterations: int = 8
+
+    linear = False
+
+    def __post_init__(self):
+        v.validate_fields(self, {"smoothing_length": v.check_positive})
+        v.check_int("SmoothContact.iterations", self.iterations, 1)
+
+    def force(self, delta, delta_dot, k, c):
+        eps = k * self.smoothing_length
+        return eps * jax.nn.softplus((k * delta + c * delta_dot) / eps)
+
+    def tangent(self, delta, delta_dot, k, c):
+        g = jax.nn.sigmoid((k * delta + c * delta_dot) / (k * self.smoothing_length))
+        return g * k, g * c
+
+    def static_compression(self, load, k):
+        # Inverse softplus, written to stay finite for load ≫ k·ℓ.
+        z = load / (k * self.smoothing_length)
+        return self.smoothing_length * (z + jnp.log(-jnp.expm1(-z)))
+
+
+def solve_small(a, b):
+    """Solve ``a x = b`` for a small (m, m) system by unrolled Gauss elimination.
+
+    Used for the per-step contact system ``I + D S`` (D ≥ 0 diagonal, S
+    symmetric positive semi-definite): its leading minors are ≥ 1, so no
+    pivoting is needed. Unrolled elementwise arithmetic vectorises under
+    ``vmap`` far better than a batched LAPACK call per step.
+    """
+    m = b.shape[-1]
+    if m > 8:
+        return jnp.linalg.solve(a, b)
+    a = [[a[..., i, j] for j in range(m)] for i in range(m)]
+    b = [b[..., i] for i in range(m)]
+    for p in range(m):
+        for i in range(p + 1, m):
+            f = a[i][p] / a[p][p]
+            for j in range(p + 1, m):
+                a[i][j] = a[i][j] - f * a[p][j]
+            b[i] = b[i] - f * b[p]
+    x = [None] * m
+    for i in reversed(range(m)):
+        acc = b[i]
+        for j in range(i + 1, m):
+            acc = acc - a[i][j] * x[j]
+        x[i] = acc / a[i][i]
+    return jnp.stack(x, axis=-1)
+
+
+def solve_axle_forces(law, s0, sdot0, coupling, kappa_s, kappa_v, k, c, delta_s, guess):
+    """Tyre forces ``P`` (n_axles,) that satisfy the contact law within a time step.
+
+    Inside an implicit step the gap responds linearly to the forces,
+    ``s = s0 − κ_s S P`` and ``ṡ = ṡ0 − κ_v S P``, with ``S = Gᵀ A⁻¹ G`` the
+    (n_axles, n_axles) flexibility of the coupled system seen from the
+    contact points. This solves ``P = law(δ_s + s, ṡ)``: exactly in one linear
+    solve for the linear law, by ``law.iterations`` Newton steps from
+    ``guess`` for the smooth one. Returns ``(P, s, ṡ, residual)``.
+    """
+    eye = jnp.eye(s0.shape[-1], dtype=s0.dtype)
+    if law.linear:
+        d = k * kappa_s + c * kappa_v
+        p = solve_small(eye + d[:, None] * coupling, law.force(delta_s + s0, sdot0, k, c))
+        s, sdot = s0 - kappa_s * (coupling @ p), sdot0 - kappa_v * (coupling @ p)
+        return p, s, sdot, jnp.zeros((), s0.dtype)
+
+    def residual(p):
+        s = s0 - kappa_s * (coupling @ p)
+        sdot = sdot0 - kappa_v * (coupling @ p)
+        return p - law.force(delta_s + s, sdot, k, c), s, sdot
+
+    def newton(_, p):
+        r, s, sdot = residual(p)
+        tk, tc = law.tangent(delta_s + s, sdot, k, c)
+        return p - solve_small(eye + (tk * kappa_s + tc * kappa_v)[:, None] * coupling, r)
+
+    p = jax.lax.fori_loop(0, law.iterations, newton, guess)
+    r, s, sdot = residual(p)
+    scale = jnp.maximum(jnp.max(jnp.abs(p)), 1.0)
+    return p, s, sdot, jnp.max(jnp.abs(r)) / scale

@@ -1,0 +1,173 @@
+"""Time integrators of the Newmark family for the coupled vehicle–bridge system.
+
+Hilber–Hughes–Taylor (1977) α-method, in the sign convention of Abaqus
+(seed eq. 8.1–8.2): with ``−1/2 ≤ α ≤ 0``, ``β = (1 − α)²/4``,
+``γ = 1/2 − α``, the equation of motion is enforced as
+
+    M a₁ + (1 + α)(C v₁ + K u₁ − F₁) − α (C v₀ + K u₀ − F₀) = 0,
+    u₁ = u₀ + Δt v₀ + Δt² ((1/2 − β) a₀ + β a₁),   v₁ = v₀ + Δt ((1 − γ) a₀ + γ a₁),
+
+where F holds the tyre forces, which depend on the state. ``α = 0`` is
+Newmark's method; :class:`Newmark` takes any (β, γ).
+
+An integrator is stateless: :meth:`factorise` computes once what is constant
+(the effective matrix ``A = M + (1 + α)(γΔt C + βΔt² K)``, diagonal for the
+bridge in modal coordinates, a small dense inverse for the vehicles);
+:meth:`init` builds the start :class:`State`; :meth:`step` advances one step
+at O(n_modes·n_axles²) cost, the tyre forces solved inside the step by
+:func:`~vbijax._contact.solve_axle_forces`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from . import _validate as v
+from ._contact import solve_axle_forces
+
+
+class State(NamedTuple):
+    """Scan carry: bridge modal (q, q̇, q̈), vehicle (y, ẏ, ÿ), tyre forces and
+    generalised tyre forces (bridge ``fq``, vehicle ``fy``) of the current step."""
+
+    q: jax.Array
+    qd: jax.Array
+    qdd: jax.Array
+    y: jax.Array
+    yd: jax.Array
+    ydd: jax.Array
+    p: jax.Array
+    fq: jax.Array
+    fy: jax.Array
+    gap: jax.Array
+    residual: jax.Array
+
+
+class Stepper(NamedTuple):
+    """What :meth:`factorise` precomputes (all constant over the run)."""
+
+    dt: jax.Array
+    inv_bridge: jax.Array  # (n_modes,) 1 / A_bridge
+    inv_vehicle: jax.Array  # (n_v, n_v) A_vehicle⁻¹
+    flex_vehicle: jax.Array  # (m, m) L A_v⁻¹ Lᵀ over the solved axles
+    mass_inv_vehicle: jax.Array  # (n_v, n_v) M_v⁻¹, for the start acceleration
+
+
+class _AlphaMethod:
+    """Shared HHT-α / Newmark machinery; subclasses define alpha, beta, gamma."""
+
+    alpha: float
+    beta: float
+    gamma: float
+
+    def factorise(self, system, dt) -> Stepper:
+        a1 = 1.0 + self.alpha
+        g, b = self.gamma * dt, self.beta * dt * dt
+        inv_bridge = 1.0 / (1.0 + a1 * (g * system.bridge_damping + b * system.bridge_stiffness))
+        if system.n_vehicle_dof:
+            av = system.vehicle_mass + a1 * (g * system.vehicle_damping + b * system.vehicle_stiffness)
+            inv_vehicle = jnp.linalg.inv(av)
+            lmat = system.contact_matrix
+            flex = lmat @ inv_vehicle @ lmat.T
+            minv = jnp.linalg.inv(system.vehicle_mass)
+        else:
+            inv_vehicle = minv = jnp.zeros((0, 0))
+            flex = jnp.zeros((0, 0))
+        return Stepper(jnp.asarray(dt), inv_bridge, inv_vehicle, flex, minv)
+
+    def init(self, system, stepper: Stepper, drive, y0) -> State:
+        """State at t₀: bridge undeformed and at rest, vehicle at rest at ``y0``.
+
+        The accelerations follow from the equation of motion at t₀, so the
+        start is consistent whatever the load at t₀.
+        """
+        n = system.bridge_stiffness.shape[0]
+        zq = jnp.zeros(n, system.bridge_stiffness.dtype)
+        yd0 = jnp.zeros_like(y0)
+        phi_c = system.contact_modes(drive)
+        gap, gap_rate = system.gap(phi_c, drive, zq, zq, y0, yd0)
+        p = system.axle_forces(gap, gap_rate)
+        fq, fy = system.generalised_forces(phi_c, p)
+        qdd = fq - system.bridge_damping * zq - system.bridge_stiffness * zq
+        ydd = stepper.mass_inv_vehicle @ (fy - system.vehicle_stiffness @ y0) if system.n_vehicle_dof else y0
+        return State(zq, zq, qdd, y0, yd0, ydd, p, fq, fy, gap, jnp.zeros((), zq.dtype))
+
+    def step(self, system, stepper: Stepper, state: State, drive) -> State:
+        al, be, ga, dt = self.alpha, self.beta, self.gamma, stepper.dt
+        a1 = 1.0 + al
+        ks, kv = be * dt * dt, ga * dt
+
+        def predict(u, ud, udd):
+            return u + dt * ud + dt * dt * (0.5 - be) * udd, ud + dt * (1.0 - ga) * udd
+
+        # Bridge, modal and diagonal.
+        wq, cq = system.bridge_stiffness, system.bridge_damping
+        qp, qdp = predict(state.q, state.qd, state.qdd)
+        rhs_q = -a1 * (cq * qdp + wq * qp) - al * (state.fq - cq * state.qd - wq * state.q)
+        aq0 = stepper.inv_bridge * rhs_q
+        # Vehicles, small and dense; static tyre loads balance gravity.
+        yp, ydp = predict(state.y, state.yd, state.ydd)
+        if system.n_vehicle_dof:
+            mv, cv, kvh = system.vehicle_mass, system.vehicle_damping, system.vehicle_stiffness
+            rhs_y = (-a1 * (cv @ ydp + kvh @ yp) - al * (state.fy - cv @ state.yd - kvh @ state.y)
+                     - a1 * system.static_vehicle_force)
+            ay0 = stepper.inv_vehicle @ rhs_y
+        else:
+            ay0 = yp
+
+        phi_c = system.contact_modes(drive)  # (n_modes, n_axles)
+        gap0, rate0 = system.gap(phi_c, drive, qp + ks * aq0, qdp + kv * aq0, yp + ks * ay0, ydp + kv * ay0)
+        p, gap, res = system.solve_forces(phi_c, stepper, gap0, rate0, a1 * ks, a1 * kv, state.p)
+        fq, fy = system.generalised_forces(phi_c, p)
+        qdd = aq0 + a1 * stepper.inv_bridge * fq
+        ydd = ay0 + a1 * (stepper.inv_vehicle @ (fy + system.static_vehicle_force)) if system.n_vehicle_dof else ay0
+        return State(
+            qp + ks * qdd, qdp + kv * qdd, qdd, yp + ks * ydd, ydp + kv * ydd, ydd, p, fq, fy, gap, res,
+        )
+
+
+@partial(jax.tree_util.register_dataclass, data_fields=[], meta_fields=["alpha"])
+@dataclasses.dataclass(frozen=True)
+class HHT(_AlphaMethod):
+    """Hilber–Hughes–Taylor α-method; ``alpha`` in [−1/2, 0].
+
+    Default −0.41421: Abaqus "moderate dissipation" (β = 0.5, γ = 0.91421),
+    the seed's choice. Second-order accurate; unconditionally stable for
+    α ∈ [−1/3, 0]; α = 0 is the trapezoidal rule.
+    """
+
+    alpha: float = -0.41421
+
+    def __post_init__(self):
+        v.check_range("HHT.alpha", self.alpha, -0.5, 0.0)
+
+    @property
+    def beta(self) -> float:
+        return 0.25 * (1.0 - self.alpha) ** 2
+
+    @property
+    def gamma(self) -> float:
+        return 0.5 - self.alpha
+
+
+@partial(jax.tree_util.register_dataclass, data_fields=[], meta_fields=["beta", "gamma"])
+@dataclasses.dataclass(frozen=True)
+class Newmark(_AlphaMethod):
+    """Newmark (1959) method; default average acceleration β = 1/4, γ = 1/2.
+
+    Unconditionally stable for 2β ≥ γ ≥ 1/2; second order only for γ = 1/2.
+    """
+
+    beta: float = 0.25
+    gamma: float = 0.5
+
+    def __post_init__(self):
+        v.check_range("Newmark.gamma", self.gamma, 0.5, 1.0)
+        v.check_range("Newmark.beta", self.beta, 0.0, 0.5)
+
+    alpha = 0.0

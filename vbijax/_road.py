@@ -1,0 +1,150 @@
+"""Road surface profiles: smooth, user-given, and ISO 8608 random roads.
+
+Elevation ``r(x)`` (m, up positive) along the travel coordinate ``x`` (m from
+the left support; negative on the approach). The vehicle sees ``r`` at each
+tyre; the road is rigid off the bridge and rides on the beam on it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _validate as v
+
+# ISO 8608 displacement PSD G_d(n0) at n0 = 0.1 cycles/m, geometric mean of
+# each class (m³); class bounds are a factor 2 either side.
+ISO8608_GD = {c: 16e-6 * 4.0**i for i, c in enumerate("ABCDEFGH")}
+
+
+@partial(jax.tree_util.register_dataclass, data_fields=["x", "elevation"], meta_fields=[])
+@dataclasses.dataclass(frozen=True)
+class Profile:
+    """A road profile: elevations ``elevation`` (m) at increasing stations ``x`` (m).
+
+    Evaluated by linear interpolation; the slope (for the tyre damper's road
+    velocity ``ṙ = r'(x)·ẋ``) is that of the interpolant.
+    """
+
+    x: object
+    elevation: object
+
+    def __post_init__(self):
+        if self.x is None or self.elevation is None:
+            return
+        if jnp.ndim(self.x) != 1 or jnp.shape(self.x)[0] < 2:
+            raise ValueError(f"Profile.x: must be a 1-D array of at least 2 stations, got shape {jnp.shape(self.x)}")
+        v.check_shape("Profile.elevation", self.elevation, jnp.shape(self.x))
+        v.check_finite("Profile.x", self.x)
+        v.check_finite("Profile.elevation", self.elevation)
+        if v.is_concrete(self.x) and not np.all(np.diff(np.asarray(self.x, float)) > 0):
+            raise ValueError("Profile.x: stations must be strictly increasing")
+
+    @property
+    def start(self):
+        return self.x[0]
+
+    @property
+    def end(self):
+        return self.x[-1]
+
+    def __call__(self, x):
+        """Elevation (m) at ``x``."""
+        return jnp.interp(x, self.x, self.elevation)
+
+    def slope(self, x):
+        """dr/dx of the interpolant at ``x``."""
+        i = jnp.clip(jnp.searchsorted(self.x, x, side="right") - 1, 0, self.x.shape[0] - 2)
+        return (self.elevation[i + 1] - self.elevation[i]) / (self.x[i + 1] - self.x[i])
+
+    def moving_average(self, patch_length) -> "Profile":
+        """The profile seen through a tyre patch: the mean over ``patch_length`` (m).
+
+        Exact for the piecewise-linear profile: the difference of its running
+        integral at ``x ± patch_length/2`` (clamped at the ends).
+        """
+        v.check_positive("patch_length", patch_length)
+        seg = 0.5 * (self.elevation[1:] + self.elevation[:-1]) * jnp.diff(self.x)
+        integral = jnp.concatenate([jnp.zeros(1, seg.dtype), jnp.cumsum(seg)])
+
+        def running(xq):
+            xq = jnp.clip(xq, self.x[0], self.x[-1])
+            i = jnp.clip(jnp.searchsorted(self.x, xq, side="right") - 1, 0, self.x.shape[0] - 2)
+            dx = xq - self.x[i]
+            slope = (self.elevation[i + 1] - self.elevation[i]) / (self.x[i + 1] - self.x[i])
+            return integral[i] + dx * (self.elevation[i] + 0.5 * slope * dx)
+
+        lo = jnp.clip(self.x - 0.5 * patch_length, self.x[0], self.x[-1])
+        hi = jnp.clip(self.x + 0.5 * patch_length, self.x[0], self.x[-1])
+        return Profile(self.x, (running(hi) - running(lo)) / (hi - lo))
+
+
+def iso8608(
+    key,
+    road_class: str = "A",
+    length: float = 100.0,
+    *,
+    start: float = 0.0,
+    dx: float = 0.01,
+    gd: float | None = None,
+    n0: float = 0.1,
+    waviness: float = 2.0,
+    band: tuple = (0.001, 10.0),
+    dn: float | None = None,
+    patch_length: float | None = None,
+) -> Profile:
+    """Random road of ISO 8608 class ``road_class`` (A–H) by the spectral method.
+
+    ``r(x) = Σ_i √(2·G_d(n_i)·Δn)·cos(2π n_i (x − start) + θ_i)`` with
+    ``G_d(n) = G_d(n0)·(n/n0)^(−w)``, spatial frequencies ``n_i`` from
+    ``band[0]`` to ``band[1]`` cycles/m in steps ``dn`` (default 1/length) and
+    phases θ_i uniform on [0, 2π) drawn from the explicit ``jax.random`` key.
+    ``gd`` overrides the class value ``G_d(n0)`` in m³ (default: the class
+    geometric mean, 16e-6 m³ for class A; the seed uses 32e-6, the class A
+    upper bound). Sampled every ``dx`` m over ``[start, start + length]``;
+    ``patch_length`` applies a tyre-patch moving average. Returns a
+    :class:`Profile`.
+    """
+    if not isinstance(road_class, str) or road_class.upper() not in ISO8608_GD:
+        raise ValueError(f"road_class: must be one of A–H, got {road_class!r}")
+    v.check_positive("length", length)
+    v.check_positive("dx", dx)
+    v.check_positive("n0", n0)
+    v.check_positive("waviness", waviness)
+    v.check_finite("start", start)
+    if gd is not None:
+        v.check_positive("gd", gd)
+    lo, hi = band
+    v.check_positive("band[0]", lo)
+    if v.is_concrete((lo, hi)) and not float(hi) > float(lo):
+        raise ValueError(f"band: need band[0] < band[1], got {band!r}")
+    step = 1.0 / float(length) if dn is None else float(dn)
+    v.check_positive("dn", step)
+    n_freq = int(math.floor((float(hi) - float(lo)) / step + 1e-9)) + 1
+    n_x = int(math.ceil(float(length) / float(dx) - 1e-9)) + 1
+    gd0 = ISO8608_GD[road_class.upper()] if gd is None else gd
+    n = lo + step * jnp.arange(n_freq)
+    amp = jnp.sqrt(2.0 * gd0 * (n / n0) ** (-waviness) * step)
+    theta = jax.random.uniform(key, (n_freq,), minval=0.0, maxval=2.0 * math.pi)
+    s = jnp.linspace(0.0, float(length), n_x)
+    elevation = _harmonic_sum(s, n, amp, theta)
+    profile = Profile(s + start, elevation)
+    return profile if patch_length is None else profile.moving_average(patch_length)
+
+
+def _harmonic_sum(s, n, amp, theta, block=256):
+    """``Σ_i amp_i cos(2π n_i s + θ_i)`` in frequency blocks (memory n_x × block)."""
+    pad = (-n.shape[0]) % block
+    n, amp, theta = (jnp.pad(a, (0, pad)) for a in (n, amp, theta))  # zero amplitude pads
+
+    def add(acc, chunk):
+        nb, ab, tb = chunk
+        return acc + jnp.cos(2.0 * math.pi * s[:, None] * nb[None, :] + tb[None, :]) @ ab, None
+
+    chunks = tuple(a.reshape(-1, block) for a in (n, amp, theta))
+    return jax.lax.scan(add, jnp.zeros_like(s), chunks)[0]

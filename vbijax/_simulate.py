@@ -1,0 +1,434 @@
+"""The coupled vehicle–bridge simulation: one ``lax.scan`` over time steps.
+
+The bridge is integrated in its modal coordinates ``u = Φ q`` (all modes by
+default, then exactly equivalent to the finite-element system because the
+Newmark family commutes with a constant change of coordinates). Rayleigh
+damping is diagonal in those coordinates, so the bridge part of the
+effective matrix is diagonal; the vehicles add a small dense block; the tyres
+couple the two through rank-n_axles terms, solved per step in an
+(n_axles × n_axles) system. A step costs O(n_modes·n_axles²).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _validate as v
+from ._beam import Beam, hermite, interpolate, locate
+from ._contact import LinearContact, solve_axle_forces
+from ._integrator import HHT, State, _AlphaMethod
+from ._road import Profile
+from ._vehicle import LinearVehicle, MovingForce, MovingVehicle
+
+
+def _block_diag(mats):
+    n = sum(m.shape[0] for m in mats)
+    out = jnp.zeros((n, n))
+    i = 0
+    for m in mats:
+        k = m.shape[0]
+        out = out.at[i:i + k, i:i + k].set(m)
+        i += k
+    return out
+
+
+@partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["bridge_stiffness", "bridge_damping", "mode_shapes", "length", "vehicle_mass", "vehicle_damping",
+                 "vehicle_stiffness", "contact_matrix", "tyre_stiffness", "tyre_damping", "static_load",
+                 "static_compression", "law"],
+    meta_fields=["n_elements", "solved", "forced"],
+)
+@dataclasses.dataclass(frozen=True)
+class CoupledSystem:
+    """Bridge (modal) + vehicles (physical DOFs) + tyres: what the integrator steps.
+
+    Bridge: ``bridge_stiffness`` ω² and ``bridge_damping`` α_R + β_R ω²
+    (n_modes,), mass-normalised ``mode_shapes`` (n_dof, n_modes). Vehicles:
+    block-diagonal (n_v, n_v) matrices and ``contact_matrix`` (n_axles, n_v).
+    Tyres per axle: stiffness, damping, static load P_s and compression δ_s.
+    ``solved``/``forced``: axles whose force follows the contact law, and
+    prescribed moving forces.
+    """
+
+    bridge_stiffness: jax.Array
+    bridge_damping: jax.Array
+    mode_shapes: jax.Array
+    length: jax.Array
+    vehicle_mass: jax.Array
+    vehicle_damping: jax.Array
+    vehicle_stiffness: jax.Array
+    contact_matrix: jax.Array
+    tyre_stiffness: jax.Array
+    tyre_damping: jax.Array
+    static_load: jax.Array
+    static_compression: jax.Array
+    law: object
+    n_elements: int
+    solved: tuple
+    forced: tuple
+
+    @property
+    def n_vehicle_dof(self) -> int:
+        return int(self.vehicle_mass.shape[0])
+
+    @property
+    def static_vehicle_force(self):
+        return self.contact_matrix.T @ self.static_load
+
+    def contact_modes(self, drive):
+        """(n_modes, n_axles): modal amplitudes of a unit deflection at each contact point."""
+        elem, shape = drive["element"], drive["shape"]
+        rows = self.mode_shapes[2 * elem[:, None] + jnp.arange(4)[None, :]]  # (m, 4, n)
+        return jnp.einsum("ma,man->nm", shape, rows)
+
+    def gap(self, phi_c, drive, q, qd, y, yd):
+        """Gap change s = w + r − L y at each axle and its rate."""
+        return (drive["road"] + q @ phi_c - self.contact_matrix @ y,
+                drive["road_rate"] + qd @ phi_c - self.contact_matrix @ yd)
+
+    def axle_forces(self, gap, rate):
+        p = self.law.force(self.static_compression + gap, rate, self.tyre_stiffness, self.tyre_damping)
+        return p.at[np.asarray(self.forced, int)].set(self.static_load[np.asarray(self.forced, int)])
+
+    def generalised_forces(self, phi_c, p):
+        """Tyre forces on the bridge modes (total) and on the vehicle DOFs (net of static)."""
+        return -phi_c @ p, self.contact_matrix.T @ (p - self.static_load)
+
+    def solve_forces(self, phi_c, stepper, gap0, rate0, kappa_s, kappa_v, guess):
+        """Tyre forces of the step; ``gap0``/``rate0`` are those with P = 0 added."""
+        s_mat = (phi_c * stepper.inv_bridge[:, None]).T @ phi_c
+        if self.n_vehicle_dof:
+            s_mat = s_mat + stepper.flex_vehicle
+        solved, forced = np.asarray(self.solved, int), np.asarray(self.forced, int)
+        p = self.static_load
+        if forced.size:
+            pf = self.static_load[forced]
+            gap0 = gap0 - kappa_s * (s_mat[:, forced] @ pf)
+            rate0 = rate0 - kappa_v * (s_mat[:, forced] @ pf)
+        if not solved.size:
+            return p, gap0, jnp.zeros((), gap0.dtype)
+        ps, gs, _, res = solve_axle_forces(
+            self.law, gap0[solved], rate0[solved], s_mat[np.ix_(solved, solved)], kappa_s, kappa_v,
+            self.tyre_stiffness[solved], self.tyre_damping[solved], self.static_compression[solved], guess[solved],
+        )
+        p = p.at[solved].set(ps)
+        gap = (gap0 - kappa_s * (s_mat[:, solved] @ ps)).at[solved].set(gs)
+        return p, gap, res
+
+
+@partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["t", "axle_position", "vehicle_displacement", "vehicle_velocity", "vehicle_acceleration",
+                 "contact_force", "contact_displacement", "road_elevation", "modal_displacement",
+                 "modal_velocity", "modal_acceleration", "modal_stiffness", "mode_shapes", "length", "static_load",
+                 "contact_residual"],
+    meta_fields=["n_elements", "dof_names"],
+)
+@dataclasses.dataclass(frozen=True)
+class Result:
+    """Time histories of one simulated event (SI, up positive).
+
+    ``t`` (n_t,) s; ``axle_position`` (n_t, n_axles) m; vehicle
+    ``*_displacement/_velocity/_acceleration`` (n_t, n_vehicle_dofs) from
+    static equilibrium, absolute, gravity excluded (rotations in rad);
+    ``contact_force`` (n_t, n_axles) N, compression positive, static part
+    included; ``contact_displacement`` (n_t, n_axles) m, beam deflection plus
+    road elevation at each contact point; ``modal_*`` (n_t, n_modes) bridge
+    modal coordinates with ``mode_shapes`` (n_dof, n_modes) and
+    ``modal_stiffness`` ω² (n_modes,) 1/s²;
+    ``contact_residual`` (n_t,) relative residual of the contact solve.
+    """
+
+    t: jax.Array
+    axle_position: jax.Array
+    vehicle_displacement: jax.Array
+    vehicle_velocity: jax.Array
+    vehicle_acceleration: jax.Array
+    contact_force: jax.Array
+    contact_displacement: jax.Array
+    road_elevation: jax.Array
+    modal_displacement: jax.Array
+    modal_velocity: jax.Array
+    modal_acceleration: jax.Array
+    modal_stiffness: jax.Array
+    mode_shapes: jax.Array
+    length: jax.Array
+    static_load: jax.Array
+    contact_residual: jax.Array
+    n_elements: int
+    dof_names: tuple
+
+    def _field(self, modal, x):
+        x_arr = jnp.atleast_1d(jnp.asarray(x, self.t.dtype))
+        shapes = interpolate(self.mode_shapes, x_arr, self.length, self.n_elements)  # (nx, n_modes)
+        out = modal @ shapes.T
+        return out[:, 0] if jnp.ndim(x) == 0 else out
+
+    def bridge_displacement(self, x):
+        """Total beam deflection (m, static sag included) at ``x`` (m): (n_t,) or (n_t, len(x))."""
+        return self._field(self.modal_displacement, x)
+
+    def bridge_velocity(self, x):
+        """Beam velocity (m/s) at ``x``."""
+        return self._field(self.modal_velocity, x)
+
+    def bridge_acceleration(self, x):
+        """Beam acceleration (m/s²) at ``x``."""
+        return self._field(self.modal_acceleration, x)
+
+    @property
+    def on_bridge(self):
+        """(n_t, n_axles) bool: the axle is on the span."""
+        return (self.axle_position >= 0.0) & (self.axle_position <= self.length)
+
+    @property
+    def lift_off(self):
+        """(n_t, n_axles) bool: tyre force below 0.1 % of its static load (airborne, or
+        in tension under :class:`LinearContact`)."""
+        return self.contact_force < 1e-3 * self.static_load
+
+    @property
+    def finite(self):
+        """Scalar bool: every response value is finite (False flags an unstable run)."""
+        leaves = (self.vehicle_acceleration, self.contact_force, self.modal_acceleration)
+        return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in leaves]))
+
+
+def _vehicles(vehicle, speed, acceleration, approach_length):
+    if isinstance(vehicle, MovingVehicle):
+        return (vehicle,)
+    if isinstance(vehicle, Sequence) and not isinstance(vehicle, str):
+        items = tuple(vehicle)
+        if not items or not all(isinstance(i, MovingVehicle) for i in items):
+            raise ValueError("vehicle: a sequence must hold vb.MovingVehicle entries (one per vehicle)")
+        if speed is not None:
+            raise ValueError("speed: give speeds per vehicle in vb.MovingVehicle, not both")
+        return items
+    if not hasattr(vehicle, "as_linear"):
+        raise ValueError(f"vehicle: must be a vbijax vehicle or a list of vb.MovingVehicle, got {type(vehicle).__name__}")
+    if speed is None:
+        raise ValueError("speed: required (m/s, > 0)")
+    v.check_positive("speed", speed)
+    v.check_nonnegative("approach_length", approach_length)
+    # Plain arithmetic on concrete values: a JAX op would stage them inside a user's jit.
+    start = -float(approach_length) if v.is_concrete(approach_length) else -approach_length
+    return (MovingVehicle(vehicle, speed, start, acceleration),)
+
+
+def _end_time(beam, moving):
+    """Time at which the last axle of the last vehicle leaves the span (concrete inputs)."""
+    L = float(beam.length)
+    t_end = 0.0
+    for mv in moving:
+        d = L - float(mv.start) + float(np.max(np.asarray(mv.vehicle.offsets(), float)))
+        s, a = float(mv.speed), float(mv.acceleration)
+        if a == 0.0:
+            t = d / s
+        else:
+            disc = s * s + 2.0 * a * d
+            if disc < 0:
+                raise ValueError(f"acceleration: the vehicle stops before leaving the bridge (acceleration={a:g} m/s²)")
+            t = (math.sqrt(disc) - s) / a
+        t_end = max(t_end, t)
+    return t_end
+
+
+def _drive(beam, moving, road, t):
+    """Per-step inputs of the scan: contact elements, masked shape functions, road."""
+    pos, vel = [], []
+    for mv in moving:
+        lin = mv.vehicle.as_linear()
+        x_front = mv.start + mv.speed * t + 0.5 * mv.acceleration * t * t
+        pos.append(x_front[:, None] - lin.axle_offsets[None, :])
+        vel.append(jnp.broadcast_to((mv.speed + mv.acceleration * t)[:, None], (t.shape[0], lin.n_axles)))
+    x = jnp.concatenate(pos, axis=1)
+    xdot = jnp.concatenate(vel, axis=1)
+    elem, xi = locate(x, beam.length, beam.n_elements)
+    on = (x >= 0.0) & (x <= beam.length)
+    shape = hermite(xi, beam.element_length) * on[..., None]
+    if road is None:
+        r = jnp.zeros_like(x)
+        rd = jnp.zeros_like(x)
+    else:
+        r = road(x)
+        rd = road.slope(x) * xdot
+    return x, {"element": elem, "shape": shape, "road": r, "road_rate": rd}
+
+
+def build_system(beam: Beam, moving, contact, gravity, n_modes) -> CoupledSystem:
+    """Assemble the coupled system (traceable)."""
+    omega, phi = beam.modes(n_modes)
+    alpha_r, beta_r = beam.rayleigh_coefficients()
+    lins = [mv.vehicle.as_linear() for mv in moving]
+    loads, solved, forced, a0 = [], [], [], 0
+    for mv, lin in zip(moving, lins):
+        loads.append(mv.vehicle.static_axle_loads(gravity))
+        idx = list(range(a0, a0 + lin.n_axles))
+        (forced if isinstance(mv.vehicle, MovingForce) else solved).extend(idx)
+        a0 += lin.n_axles
+    n_v = sum(l.n_dof for l in lins)
+    lmat = jnp.zeros((a0, n_v))
+    i = j = 0
+    for lin in lins:
+        lmat = lmat.at[i:i + lin.n_axles, j:j + lin.n_dof].set(lin.contact_matrix)
+        i, j = i + lin.n_axles, j + lin.n_dof
+    load = jnp.concatenate(loads)
+    k = jnp.concatenate([l.tyre_stiffness for l in lins])
+    return CoupledSystem(
+        omega**2, alpha_r + beta_r * omega**2, phi, beam.length,
+        _block_diag([l.mass for l in lins]), _block_diag([l.damping for l in lins]),
+        _block_diag([l.stiffness for l in lins]), lmat, k, jnp.concatenate([l.tyre_damping for l in lins]),
+        load, contact.static_compression(load, k), contact, beam.n_elements, tuple(solved), tuple(forced),
+    )
+
+
+def _static_start(system: CoupledSystem, drive0):
+    """Vehicle displacement at rest on the road at t₀ with the bridge undeformed.
+
+    Solves ``K_v y = Lᵀ(P(δ_s + r₀ − L y) − P_s)``: one linear solve for the
+    linear law, Newton from that point for the smooth one.
+    """
+    if not system.n_vehicle_dof:
+        return jnp.zeros(0)
+    lmat, k, c = system.contact_matrix, system.tyre_stiffness, system.tyre_damping
+    r0 = drive0["road"]
+    y = jnp.linalg.solve(system.vehicle_stiffness + lmat.T @ (k[:, None] * lmat), lmat.T @ (k * r0))
+    if system.law.linear:
+        return y
+
+    def newton(_, y):
+        delta = system.static_compression + r0 - lmat @ y
+        res = system.vehicle_stiffness @ y - lmat.T @ (system.law.force(delta, 0.0 * delta, k, c) - system.static_load)
+        tk, _ = system.law.tangent(delta, 0.0 * delta, k, c)
+        return y - jnp.linalg.solve(system.vehicle_stiffness + lmat.T @ (tk[:, None] * lmat), res)
+
+    return jax.lax.fori_loop(0, system.law.iterations, newton, y)
+
+
+@partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes"))
+def _run(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes) -> Result:
+    system = build_system(beam, moving, contact, gravity, n_modes)
+    t = dt * jnp.arange(n_steps + 1)
+    x, drive = _drive(beam, moving, road, t)
+    first = jax.tree_util.tree_map(lambda a: a[0], drive)
+    rest = jax.tree_util.tree_map(lambda a: a[1:], drive)
+    stepper = integrator.factorise(system, dt)
+    state0 = integrator.init(system, stepper, first, _static_start(system, first))
+
+    def body(state, d):
+        new = integrator.step(system, stepper, state, d)
+        return new, new
+
+    _, hist = jax.lax.scan(body, state0, rest)
+    hist = jax.tree_util.tree_map(lambda a0, a: jnp.concatenate([a0[None], a], axis=0), state0, hist)
+    names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())
+    return Result(
+        t=t, axle_position=x, vehicle_displacement=hist.y, vehicle_velocity=hist.yd,
+        vehicle_acceleration=hist.ydd, contact_force=hist.p,
+        contact_displacement=hist.gap + hist.y @ system.contact_matrix.T, road_elevation=drive["road"],
+        modal_displacement=hist.q, modal_velocity=hist.qd, modal_acceleration=hist.qdd,
+        modal_stiffness=system.bridge_stiffness,
+        mode_shapes=system.mode_shapes, length=beam.length, static_load=system.static_load,
+        contact_residual=hist.residual, n_elements=beam.n_elements, dof_names=names,
+    )
+
+
+def simulate(
+    beam: Beam,
+    vehicle,
+    speed=None,
+    dt=1e-3,
+    road: Profile | None = None,
+    integrator: _AlphaMethod | None = None,
+    contact=None,
+    *,
+    acceleration=0.0,
+    approach_length=0.0,
+    duration=None,
+    n_modes: int | None = None,
+    gravity=9.81,
+) -> Result:
+    """Simulate vehicles crossing a beam; returns a :class:`Result`.
+
+    ``vehicle``: a vehicle (with ``speed`` m/s, ``acceleration`` m/s² and
+    ``approach_length`` m of rigid road before the bridge; its first axle
+    starts at ``x = −approach_length``), or a list of
+    :class:`~vbijax.MovingVehicle` with their own starts and speeds.
+    ``dt`` s; ``road`` a :class:`Profile` or ``None`` (smooth);
+    ``integrator`` :class:`HHT` (default α = −0.41421) or :class:`Newmark`;
+    ``contact`` :class:`LinearContact` (default) or :class:`SmoothContact`.
+    ``duration`` (s) defaults to the time the last axle leaves the span and
+    must be given when speeds are traced (``vmap``/``grad`` over speed).
+    ``n_modes`` truncates the bridge modal basis (default: all modes, exact).
+    ``gravity`` m/s².
+
+    At t = 0 the vehicles are at rest in static equilibrium on the road, the
+    bridge undeformed. Works under ``jit``, ``vmap`` and ``grad``; computes in
+    float64 (enable JAX's x64 mode).
+    """
+    v.require_x64("simulate")
+    if not isinstance(beam, Beam):
+        raise ValueError(f"beam: must be a vb.Beam, got {type(beam).__name__}")
+    integrator = HHT() if integrator is None else integrator
+    if not isinstance(integrator, _AlphaMethod):
+        raise ValueError(f"integrator: must be vb.HHT or vb.Newmark, got {type(integrator).__name__}")
+    contact = LinearContact() if contact is None else contact
+    if not hasattr(contact, "force"):
+        raise ValueError(f"contact: must be vb.LinearContact or vb.SmoothContact, got {type(contact).__name__}")
+    if road is not None and not isinstance(road, Profile):
+        raise ValueError(f"road: must be a vb.Profile (e.g. from vb.iso8608) or None, got {type(road).__name__}")
+    v.check_positive("dt", dt)
+    v.check_positive("gravity", gravity)
+    _check_beam(beam)
+    moving = _vehicles(vehicle, speed, acceleration, approach_length)
+    if n_modes is not None:
+        v.check_int("n_modes", n_modes, 1)
+        if n_modes > beam.free_dofs.size:
+            raise ValueError(f"n_modes: must be <= {beam.free_dofs.size} (free DOFs of the beam), got {n_modes}")
+    if duration is None:
+        kinematics = [(mv.speed, mv.start, mv.acceleration, mv.vehicle.offsets()) for mv in moving]
+        if not v.is_concrete((beam.length, kinematics, dt)):
+            raise ValueError("duration: required (s) when the beam length, speeds or dt are traced")
+        duration = _end_time(beam, moving)
+    v.check_positive("duration", duration)
+    if not v.is_concrete((duration, dt)):
+        raise ValueError("duration/dt: must be concrete numbers (they fix the number of steps)")
+    n_steps = max(int(math.ceil(float(duration) / float(dt) - 1e-6)), 1)
+    if road is not None and v.is_concrete((road.x, [(mv.speed, mv.start, mv.acceleration, mv.vehicle.offsets())
+                                                    for mv in moving])):
+        _check_road_covers(road, beam, moving, n_steps * float(dt))
+    return _run(beam, moving, road, contact, v.as_float(dt), v.as_float(gravity),
+                integrator=integrator, n_steps=n_steps, n_modes=n_modes)
+
+
+def _check_beam(beam: Beam) -> None:
+    v.check_positive("beam.length", beam.length)
+    v.check_positive("beam.flexural_rigidity", beam.flexural_rigidity)
+    v.check_positive("beam.mass_per_length", beam.mass_per_length)
+    v.check_shape("beam.stiffness_factors", beam.stiffness_factors, (beam.n_elements,))
+    v.check_range("beam.stiffness_factors", beam.stiffness_factors, 0.0, 1.0, low_open=True)
+
+
+def _check_road_covers(road, beam, moving, t_end):
+    lo, hi = math.inf, -math.inf
+    for mv in moving:
+        offs = np.asarray(mv.vehicle.offsets(), float)
+        s, a, x0 = float(mv.speed), float(mv.acceleration), float(mv.start)
+        t_stop = -s / a if a < 0 else math.inf
+        te = min(t_end, t_stop)
+        xf = x0 + s * te + 0.5 * a * te * te
+        lo, hi = min(lo, x0 - offs.max()), max(hi, xf - offs.min())
+    r0, r1 = float(road.x[0]), float(road.x[-1])
+    if lo < r0 - 1e-9 or hi > r1 + 1e-9:
+        raise ValueError(
+            f"road: the profile covers [{r0:g}, {r1:g}] m but the axles travel over [{lo:g}, {hi:g}] m; "
+            "extend it (e.g. vb.iso8608(..., start=..., length=...))"
+        )

@@ -1,0 +1,122 @@
+"""Eager input checks that name the offending field.
+
+Every check is skipped for JAX tracers: the same constructors are called
+inside ``jit``/``vmap``/``grad``, where values are abstract and any failure
+must be flagged as a value instead of raised.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def is_concrete(value) -> bool:
+    """True when ``value`` (or every leaf of it) holds concrete numbers."""
+    return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(value))
+
+
+def _describe(value) -> str:
+    arr = np.asarray(value)
+    if arr.ndim == 0:
+        return repr(arr.item())
+    return f"array of shape {arr.shape} with range [{np.nanmin(arr):.6g}, {np.nanmax(arr):.6g}]"
+
+
+def check_finite(name: str, value) -> None:
+    if not is_concrete(value):
+        return
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: must be finite, got {_describe(arr)}")
+
+
+def check_positive(name: str, value) -> None:
+    """Finite and > 0 (scalar or every entry of an array)."""
+    if not is_concrete(value):
+        return
+    arr = np.asarray(value, dtype=float)
+    if not (np.all(np.isfinite(arr)) and np.all(arr > 0)):
+        raise ValueError(f"{name}: must be finite and > 0, got {_describe(arr)}")
+
+
+def check_nonnegative(name: str, value) -> None:
+    """Finite and >= 0."""
+    if not is_concrete(value):
+        return
+    arr = np.asarray(value, dtype=float)
+    if not (np.all(np.isfinite(arr)) and np.all(arr >= 0)):
+        raise ValueError(f"{name}: must be finite and >= 0, got {_describe(arr)}")
+
+
+def check_range(name: str, value, low: float, high: float, *, low_open=False, high_open=False) -> None:
+    """``low <= value <= high`` (open ends where asked)."""
+    if not is_concrete(value):
+        return
+    arr = np.asarray(value, dtype=float)
+    ok = np.all(np.isfinite(arr))
+    ok = ok and np.all(arr > low if low_open else arr >= low)
+    ok = ok and np.all(arr < high if high_open else arr <= high)
+    if not ok:
+        lo = "(" if low_open else "["
+        hi = ")" if high_open else "]"
+        raise ValueError(f"{name}: must lie in {lo}{low:g}, {high:g}{hi}, got {_describe(arr)}")
+
+
+def check_shape(name: str, value, shape: tuple) -> None:
+    got = jnp.shape(value)
+    if tuple(got) != tuple(shape):
+        raise ValueError(f"{name}: must have shape {tuple(shape)}, got {tuple(got)}")
+
+
+def check_int(name: str, value, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name}: must be an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name}: must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def as_float(value):
+    """Physical scalar or array as a JAX float array of the default float dtype."""
+    return jnp.asarray(value, dtype=jnp.result_type(float))
+
+
+def concrete_float(value) -> float | None:
+    """Python float of a concrete scalar, ``None`` for a tracer."""
+    if not is_concrete(value):
+        return None
+    return float(np.asarray(value))
+
+
+def require_x64(what: str) -> None:
+    """Refuse to compute silently in float32."""
+    if not jax.config.jax_enable_x64:
+        raise ValueError(
+            f"{what}: vbijax computes in float64 and JAX is in float32 mode; enable float64 with "
+            "jax.config.update('jax_enable_x64', True) before creating arrays, or set the "
+            "environment variable JAX_ENABLE_X64=1"
+        )
+
+
+def isclose_to_grid(value: float, step: float) -> bool:
+    k = round(value / step)
+    return math.isclose(k * step, value, rel_tol=1e-9, abs_tol=1e-9 * max(step, 1.0))
+
+
+def validate_fields(obj, checks: dict) -> None:
+    """Run ``checks[field](qualified name, value)`` on a dataclass' fields.
+
+    Skipped as a whole when any field is ``None``: JAX rebuilds pytrees with
+    placeholder leaves (``vmap`` axis specs, ``tree_map`` to ``None``) and
+    those must construct.
+    """
+    values = {name: getattr(obj, name) for name in checks}
+    if any(val is None for val in values.values()):
+        return
+    cls = type(obj).__name__
+    for name, check in checks.items():
+        check(f"{cls}.{name}", values[name])

@@ -1,0 +1,335 @@
+"""Vehicle models: moving forces, sprung mass, quarter car, half car, generic.
+
+Every vehicle reduces to a :class:`LinearVehicle`: mass, damping and
+stiffness matrices of the vehicle on its suspension (tyres removed), a
+contact matrix ``L`` (n_axles, n_dof) that gives the displacement of the top
+of each tyre, the tyre spring/damper per axle and the axle offsets behind the
+first axle. Vehicle DOFs are measured from static equilibrium, up positive,
+pitch positive when the front rises; accelerations are absolute and exclude
+gravity. The first axle is the front one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _validate as v
+
+_pos = v.check_positive
+_nonneg = v.check_nonnegative
+
+
+def _register(cls=None, *, static=()):
+    def wrap(c):
+        c = dataclasses.dataclass(frozen=True)(c)
+        names = [f.name for f in dataclasses.fields(c)]
+        return jax.tree_util.register_dataclass(
+            c, data_fields=[n for n in names if n not in static], meta_fields=[n for n in names if n in static]
+        )
+
+    return wrap if cls is None else wrap(cls)
+
+
+@_register(static=("dof_names",))
+class LinearVehicle:
+    """Generic linear multibody vehicle (3- to 5-axle trucks and beyond).
+
+    ``mass``, ``damping``, ``stiffness``: (n, n) matrices of the vehicle on its
+    suspension with the tyres removed (kg, N·s/m, N/m; rotational DOFs in
+    kg·m², N·m·s/rad, N·m/rad). ``contact_matrix`` (n_axles, n): row j maps
+    the DOFs to the vertical displacement of the top of tyre j.
+    ``tyre_stiffness``/``tyre_damping`` (n_axles,) N/m, N·s/m.
+    ``axle_offsets`` (n_axles,) m behind the first axle (first entry 0).
+    """
+
+    mass: object
+    damping: object
+    stiffness: object
+    contact_matrix: object
+    tyre_stiffness: object
+    tyre_damping: object
+    axle_offsets: object
+    dof_names: tuple = ()
+
+    def __post_init__(self):
+        if any(getattr(self, f.name) is None for f in dataclasses.fields(self)):
+            return
+        n = jnp.shape(self.mass)[0] if jnp.ndim(self.mass) == 2 else -1
+        if jnp.shape(self.mass) != (n, n) or n < 0:
+            raise ValueError(f"LinearVehicle.mass: must be a square (n, n) matrix, got shape {jnp.shape(self.mass)}")
+        v.check_shape("LinearVehicle.damping", self.damping, (n, n))
+        v.check_shape("LinearVehicle.stiffness", self.stiffness, (n, n))
+        na = jnp.shape(self.tyre_stiffness)[0] if jnp.ndim(self.tyre_stiffness) == 1 else 0
+        if na < 1:
+            raise ValueError("LinearVehicle.tyre_stiffness: must be a 1-D array with one entry per axle")
+        v.check_shape("LinearVehicle.contact_matrix", self.contact_matrix, (na, n))
+        v.check_shape("LinearVehicle.tyre_damping", self.tyre_damping, (na,))
+        v.check_shape("LinearVehicle.axle_offsets", self.axle_offsets, (na,))
+        if self.dof_names and len(self.dof_names) != n:
+            raise ValueError(f"LinearVehicle.dof_names: need {n} names, got {len(self.dof_names)}")
+        v.check_finite("LinearVehicle.mass", self.mass)
+        v.check_finite("LinearVehicle.damping", self.damping)
+        v.check_finite("LinearVehicle.stiffness", self.stiffness)
+        v.check_finite("LinearVehicle.contact_matrix", self.contact_matrix)
+        if n and v.is_concrete(self.mass):
+            m = np.asarray(self.mass, float)
+            if not np.allclose(m, m.T) or np.linalg.eigvalsh(0.5 * (m + m.T)).min() <= 0:
+                raise ValueError("LinearVehicle.mass: must be symmetric positive definite")
+        _pos("LinearVehicle.tyre_stiffness", self.tyre_stiffness)
+        _nonneg("LinearVehicle.tyre_damping", self.tyre_damping)
+        _nonneg("LinearVehicle.axle_offsets", self.axle_offsets)
+
+    @property
+    def n_dof(self) -> int:
+        return int(jnp.shape(self.mass)[0])
+
+    @property
+    def n_axles(self) -> int:
+        return int(jnp.shape(self.tyre_stiffness)[0])
+
+    def as_linear(self) -> "LinearVehicle":
+        return self
+
+    def offsets(self):
+        """Axle offsets behind the first axle (m), built without JAX ops so they stay
+        concrete inside a user's ``jit`` (they fix the run length)."""
+        return self.axle_offsets
+
+    def rigid_translation(self):
+        """DOF pattern of a unit rigid vertical translation (every tyre top up 1 m).
+
+        The solution of ``K t = 0, L t = 1`` for a vehicle whose rigid-body
+        modes are all held by its tyres; computed as
+        ``(K + Lᵀ k_t L) t = Lᵀ k_t``, which has that solution and is well
+        conditioned.
+        """
+        return jnp.linalg.solve(self.rigid_ground_stiffness(), self.contact_matrix.T @ self.tyre_stiffness)
+
+    def rigid_ground_stiffness(self):
+        """Stiffness with the tyres on rigid ground: ``K + Lᵀ diag(k_t) L``."""
+        lmat = self.contact_matrix
+        return self.stiffness + lmat.T @ (self.tyre_stiffness[:, None] * lmat)
+
+    def static_axle_loads(self, gravity=9.81):
+        """Static tyre forces (N, compression positive) on flat rigid ground."""
+        fg = gravity * (self.mass @ self.rigid_translation())
+        y = jnp.linalg.solve(self.rigid_ground_stiffness(), -fg)
+        return -self.tyre_stiffness * (self.contact_matrix @ y)
+
+    def natural_frequencies(self):
+        """Undamped natural frequencies on rigid ground, Hz, ascending."""
+        chol = jnp.linalg.cholesky(self.mass)
+        a = jax.scipy.linalg.solve_triangular(chol, self.rigid_ground_stiffness(), lower=True)
+        a = jax.scipy.linalg.solve_triangular(chol, a.T, lower=True)
+        w2 = jnp.linalg.eigvalsh(0.5 * (a + a.T))
+        return jnp.sqrt(jnp.maximum(w2, 0.0)) / (2.0 * math.pi)
+
+
+@_register(static=())
+class MovingForce:
+    """Constant vertical forces (N, downward positive) moving with the vehicle.
+
+    ``force``: scalar or (n_axles,); ``axle_offsets``: m behind the first force.
+    No vehicle DOFs: the forces do not interact with the bridge (Frýba 1972).
+    """
+
+    force: object
+    axle_offsets: object = 0.0
+
+    def __post_init__(self):
+        v.validate_fields(self, {"force": _pos, "axle_offsets": _nonneg})
+
+    dof_names = ()
+
+    @property
+    def n_axles(self) -> int:
+        return max(int(jnp.size(self.force)), int(jnp.size(self.axle_offsets)))
+
+    def forces(self):
+        return jnp.broadcast_to(v.as_float(self.force), (self.n_axles,))
+
+    def offsets(self):
+        return np.broadcast_to(self.axle_offsets, (self.n_axles,)) if v.is_concrete(self.axle_offsets) \
+            else self.axle_offsets
+
+    def as_linear(self) -> LinearVehicle:
+        n = self.n_axles
+        return LinearVehicle(
+            jnp.zeros((0, 0)), jnp.zeros((0, 0)), jnp.zeros((0, 0)), jnp.zeros((n, 0)),
+            jnp.ones(n), jnp.zeros(n), jnp.broadcast_to(v.as_float(self.axle_offsets), (n,)), (),
+        )
+
+    def static_axle_loads(self, gravity=9.81):
+        return self.forces()
+
+
+@_register(static=())
+class SprungMass:
+    """Yang, Lin & Yau (2004) sprung mass: a mass on a spring (and damper) that
+    rests directly on the contact point, no unsprung mass. One DOF ("body").
+
+    ``mass`` kg, ``stiffness`` N/m, ``damping`` N·s/m.
+    """
+
+    mass: object
+    stiffness: object
+    damping: object = 0.0
+
+    def __post_init__(self):
+        v.validate_fields(self, {"mass": _pos, "stiffness": _pos, "damping": _nonneg})
+
+    dof_names = ("body",)
+    n_axles = 1
+
+    def offsets(self):
+        return (0.0,)
+
+    def as_linear(self) -> LinearVehicle:
+        m = v.as_float(self.mass)
+        z = jnp.zeros((1, 1), m.dtype)
+        return LinearVehicle(
+            m.reshape(1, 1), z, z, jnp.ones((1, 1)), v.as_float(self.stiffness).reshape(1),
+            v.as_float(self.damping).reshape(1), jnp.zeros(1), self.dof_names,
+        )
+
+    def static_axle_loads(self, gravity=9.81):
+        return self.as_linear().static_axle_loads(gravity)
+
+    def natural_frequencies(self):
+        return self.as_linear().natural_frequencies()
+
+
+@_register(static=())
+class QuarterCar:
+    """Quarter car: body on a suspension spring/damper, axle on a tyre spring/damper.
+
+    DOFs ("body", "axle"). Masses kg, stiffnesses N/m, dampings N·s/m.
+    """
+
+    body_mass: object
+    axle_mass: object
+    suspension_stiffness: object
+    tyre_stiffness: object
+    suspension_damping: object = 0.0
+    tyre_damping: object = 0.0
+
+    def __post_init__(self):
+        v.validate_fields(self, {
+            "body_mass": _pos, "axle_mass": _pos, "suspension_stiffness": _pos, "tyre_stiffness": _pos,
+            "suspension_damping": _nonneg, "tyre_damping": _nonneg,
+        })
+
+    dof_names = ("body", "axle")
+    n_axles = 1
+
+    def offsets(self):
+        return (0.0,)
+
+    def as_linear(self) -> LinearVehicle:
+        f = v.as_float
+        ks, cs = f(self.suspension_stiffness), f(self.suspension_damping)
+        pair = jnp.array([[1.0, -1.0], [-1.0, 1.0]])
+        return LinearVehicle(
+            jnp.diag(jnp.stack([f(self.body_mass), f(self.axle_mass)])), cs * pair, ks * pair,
+            jnp.array([[0.0, 1.0]]), f(self.tyre_stiffness).reshape(1), f(self.tyre_damping).reshape(1),
+            jnp.zeros(1), self.dof_names,
+        )
+
+    def static_axle_loads(self, gravity=9.81):
+        return self.as_linear().static_axle_loads(gravity)
+
+    def natural_frequencies(self):
+        return self.as_linear().natural_frequencies()
+
+
+@_register(static=())
+class HalfCar:
+    """Half car (bicycle model, seed Fig. 8.1): body bounce and pitch, front and rear axles.
+
+    DOFs ("bounce", "pitch", "front_axle", "rear_axle"); pitch positive when
+    the front rises. ``front_distance`` a and ``rear_distance`` b (m) from the
+    centre of mass to the front and rear axles. Masses kg, ``pitch_inertia``
+    kg·m², stiffnesses N/m, dampings N·s/m (all dampers default to 0).
+    """
+
+    body_mass: object
+    pitch_inertia: object
+    front_axle_mass: object
+    rear_axle_mass: object
+    front_suspension_stiffness: object
+    rear_suspension_stiffness: object
+    front_tyre_stiffness: object
+    rear_tyre_stiffness: object
+    front_distance: object
+    rear_distance: object
+    front_suspension_damping: object = 0.0
+    rear_suspension_damping: object = 0.0
+    front_tyre_damping: object = 0.0
+    rear_tyre_damping: object = 0.0
+
+    def __post_init__(self):
+        checks = {f.name: _pos for f in dataclasses.fields(self)}
+        for name in checks:
+            if name.endswith("_damping"):
+                checks[name] = _nonneg
+        v.validate_fields(self, checks)
+
+    dof_names = ("bounce", "pitch", "front_axle", "rear_axle")
+    n_axles = 2
+
+    def offsets(self):
+        return (0.0, self.front_distance + self.rear_distance)
+
+    def as_linear(self) -> LinearVehicle:
+        f = v.as_float
+        a, b = f(self.front_distance), f(self.rear_distance)
+        # Suspension j joins body point (bounce + lever·pitch) to its axle DOF.
+        zero, one = jnp.zeros_like(a), jnp.ones_like(a)
+        front = jnp.stack([one, a, -one, zero])
+        rear = jnp.stack([one, -b, zero, -one])
+
+        def pair_matrix(kf, kr):
+            return f(kf) * jnp.outer(front, front) + f(kr) * jnp.outer(rear, rear)
+
+        mass = jnp.diag(jnp.stack([f(self.body_mass), f(self.pitch_inertia), f(self.front_axle_mass),
+                                   f(self.rear_axle_mass)]))
+        return LinearVehicle(
+            mass,
+            pair_matrix(self.front_suspension_damping, self.rear_suspension_damping),
+            pair_matrix(self.front_suspension_stiffness, self.rear_suspension_stiffness),
+            jnp.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]),
+            jnp.stack([f(self.front_tyre_stiffness), f(self.rear_tyre_stiffness)]),
+            jnp.stack([f(self.front_tyre_damping), f(self.rear_tyre_damping)]),
+            jnp.stack([zero, a + b]),
+            self.dof_names,
+        )
+
+    def static_axle_loads(self, gravity=9.81):
+        return self.as_linear().static_axle_loads(gravity)
+
+    def natural_frequencies(self):
+        return self.as_linear().natural_frequencies()
+
+
+@_register(static=())
+class MovingVehicle:
+    """A vehicle placed in a traffic event.
+
+    ``start``: position of its first axle at t = 0 (m from the left support;
+    negative = on the approach); ``speed`` m/s at t = 0; ``acceleration`` m/s²
+    (constant). Position of axle j: ``start − offset_j + speed·t + ½·acceleration·t²``.
+    """
+
+    vehicle: object
+    speed: object
+    start: object = 0.0
+    acceleration: object = 0.0
+
+    def __post_init__(self):
+        v.validate_fields(self, {"speed": _pos, "start": v.check_finite, "acceleration": v.check_finite})
