@@ -104,10 +104,13 @@ def test_float32_is_refused(qc_beam):
 
 def test_constructors_accept_tracers(qc_beam):
     # The same constructors run under jit with abstract values: no check may fire.
+    road = vb.iso8608(jax.random.PRNGKey(0), "A", length=30.0)
+
     @jax.jit
     def f(m, k, loss):
         veh = vb.SprungMass(mass=m, stiffness=k)
         factors = vb.zone_factors(qc_beam, 10.0, 12.5, loss)
-        return vb.simulate(qc_beam.with_stiffness_factors(factors), veh, speed=10.0, dt=2e-3).vehicle_acceleration
+        return vb.simulate(qc_beam.with_stiffness_factors(factors), veh, speed=10.0, dt=2e-3,
+                           road=road).vehicle_acceleration
 
     assert np.all(np.isfinite(np.asarray(f(1200.0, 5e5, 0.2))))

@@ -426,7 +426,8 @@ def _check_road_covers(road, beam, moving, t_end):
         te = min(t_end, t_stop)
         xf = x0 + s * te + 0.5 * a * te * te
         lo, hi = min(lo, x0 - offs.max()), max(hi, xf - offs.min())
-    r0, r1 = float(road.x[0]), float(road.x[-1])
+    stations = np.asarray(road.x)  # NumPy: indexing a JAX array would stage an op inside jit
+    r0, r1 = float(stations[0]), float(stations[-1])
     if lo < r0 - 1e-9 or hi > r1 + 1e-9:
         raise ValueError(
             f"road: the profile covers [{r0:g}, {r1:g}] m but the axles travel over [{lo:g}, {hi:g}] m; "
