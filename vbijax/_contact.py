@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 
 from . import _validate as v
+from ._small import matvec, solve_small
 
 
 @partial(jax.tree_util.register_dataclass, data_fields=[], meta_fields=[])
@@ -81,34 +82,6 @@ class SmoothContact:
         return self.smoothing_length * (z + jnp.log(-jnp.expm1(-z)))
 
 
-def solve_small(a, b):
-    """Solve ``a x = b`` for a small (m, m) system by unrolled Gauss elimination.
-
-    Used for the per-step contact system ``I + D S`` (D ≥ 0 diagonal, S
-    symmetric positive semi-definite): its leading minors are ≥ 1, so no
-    pivoting is needed. Unrolled elementwise arithmetic vectorises under
-    ``vmap`` far better than a batched LAPACK call per step.
-    """
-    m = b.shape[-1]
-    if m > 8:
-        return jnp.linalg.solve(a, b)
-    a = [[a[..., i, j] for j in range(m)] for i in range(m)]
-    b = [b[..., i] for i in range(m)]
-    for p in range(m):
-        for i in range(p + 1, m):
-            f = a[i][p] / a[p][p]
-            for j in range(p + 1, m):
-                a[i][j] = a[i][j] - f * a[p][j]
-            b[i] = b[i] - f * b[p]
-    x = [None] * m
-    for i in reversed(range(m)):
-        acc = b[i]
-        for j in range(i + 1, m):
-            acc = acc - a[i][j] * x[j]
-        x[i] = acc / a[i][i]
-    return jnp.stack(x, axis=-1)
-
-
 def solve_axle_forces(law, s0, sdot0, coupling, kappa_s, kappa_v, k, c, delta_s, guess):
     """Tyre forces ``P`` (n_axles,) that satisfy the contact law within a time step.
 
@@ -123,12 +96,12 @@ def solve_axle_forces(law, s0, sdot0, coupling, kappa_s, kappa_v, k, c, delta_s,
     if law.linear:
         d = k * kappa_s + c * kappa_v
         p = solve_small(eye + d[:, None] * coupling, law.force(delta_s + s0, sdot0, k, c))
-        s, sdot = s0 - kappa_s * (coupling @ p), sdot0 - kappa_v * (coupling @ p)
+        s, sdot = s0 - kappa_s * (matvec(coupling, p)), sdot0 - kappa_v * (matvec(coupling, p))
         return p, s, sdot, jnp.zeros((), s0.dtype)
 
     def residual(p):
-        s = s0 - kappa_s * (coupling @ p)
-        sdot = sdot0 - kappa_v * (coupling @ p)
+        s = s0 - kappa_s * (matvec(coupling, p))
+        sdot = sdot0 - kappa_v * (matvec(coupling, p))
         return p - law.force(delta_s + s, sdot, k, c), s, sdot
 
     def newton(_, p):

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from . import _validate as v
-from ._contact import solve_axle_forces
+from ._small import matvec
 
 
 class State(NamedTuple):
@@ -94,7 +94,7 @@ class _AlphaMethod:
         p = system.axle_forces(gap, gap_rate)
         fq, fy = system.generalised_forces(phi_c, p)
         qdd = fq - system.bridge_damping * zq - system.bridge_stiffness * zq
-        ydd = stepper.mass_inv_vehicle @ (fy - system.vehicle_stiffness @ y0) if system.n_vehicle_dof else y0
+        ydd = matvec(stepper.mass_inv_vehicle, fy - matvec(system.vehicle_stiffness, y0)) if system.n_vehicle_dof else y0
         return State(zq, zq, qdd, y0, yd0, ydd, p, fq, fy, gap, jnp.zeros((), zq.dtype))
 
     def step(self, system, stepper: Stepper, state: State, drive) -> State:
@@ -113,19 +113,20 @@ class _AlphaMethod:
         # Vehicles, small and dense; static tyre loads balance gravity.
         yp, ydp = predict(state.y, state.yd, state.ydd)
         if system.n_vehicle_dof:
-            mv, cv, kvh = system.vehicle_mass, system.vehicle_damping, system.vehicle_stiffness
-            rhs_y = (-a1 * (cv @ ydp + kvh @ yp) - al * (state.fy - cv @ state.yd - kvh @ state.y)
+            cv, kvh = system.vehicle_damping, system.vehicle_stiffness
+            rhs_y = (-a1 * (matvec(cv, ydp) + matvec(kvh, yp))
+                     - al * (state.fy - matvec(cv, state.yd) - matvec(kvh, state.y))
                      - a1 * system.static_vehicle_force)
-            ay0 = stepper.inv_vehicle @ rhs_y
+            ay0 = matvec(stepper.inv_vehicle, rhs_y)
         else:
             ay0 = yp
 
-        phi_c = system.contact_modes(drive)  # (n_modes, n_axles)
+        phi_c = system.contact_modes(drive)  # (n_axles, n_modes)
         gap0, rate0 = system.gap(phi_c, drive, qp + ks * aq0, qdp + kv * aq0, yp + ks * ay0, ydp + kv * ay0)
         p, gap, res = system.solve_forces(phi_c, stepper, gap0, rate0, a1 * ks, a1 * kv, state.p)
         fq, fy = system.generalised_forces(phi_c, p)
         qdd = aq0 + a1 * stepper.inv_bridge * fq
-        ydd = ay0 + a1 * (stepper.inv_vehicle @ (fy + system.static_vehicle_force)) if system.n_vehicle_dof else ay0
+        ydd = ay0 + a1 * matvec(stepper.inv_vehicle, fy + system.static_vehicle_force) if system.n_vehicle_dof else ay0
         return State(
             qp + ks * qdd, qdp + kv * qdd, qdd, yp + ks * ydd, ydp + kv * ydd, ydd, p, fq, fy, gap, res,
         )

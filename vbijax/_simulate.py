@@ -23,6 +23,7 @@ import numpy as np
 from . import _validate as v
 from ._beam import Beam, hermite, interpolate, locate
 from ._contact import LinearContact, solve_axle_forces
+from ._small import matvec
 from ._integrator import HHT, State, _AlphaMethod
 from ._road import Profile
 from ._vehicle import LinearVehicle, MovingForce, MovingVehicle
@@ -84,15 +85,15 @@ class CoupledSystem:
         return self.contact_matrix.T @ self.static_load
 
     def contact_modes(self, drive):
-        """(n_modes, n_axles): modal amplitudes of a unit deflection at each contact point."""
+        """(n_axles, n_modes): mode-shape values at each contact point (zero off the span)."""
         elem, shape = drive["element"], drive["shape"]
         rows = self.mode_shapes[2 * elem[:, None] + jnp.arange(4)[None, :]]  # (m, 4, n)
-        return jnp.einsum("ma,man->nm", shape, rows)
+        return jnp.sum(shape[:, :, None] * rows, axis=1)
 
     def gap(self, phi_c, drive, q, qd, y, yd):
         """Gap change s = w + r − L y at each axle and its rate."""
-        return (drive["road"] + q @ phi_c - self.contact_matrix @ y,
-                drive["road_rate"] + qd @ phi_c - self.contact_matrix @ yd)
+        return (drive["road"] + jnp.sum(phi_c * q, axis=-1) - matvec(self.contact_matrix, y),
+                drive["road_rate"] + jnp.sum(phi_c * qd, axis=-1) - matvec(self.contact_matrix, yd))
 
     def axle_forces(self, gap, rate):
         p = self.law.force(self.static_compression + gap, rate, self.tyre_stiffness, self.tyre_damping)
@@ -100,19 +101,19 @@ class CoupledSystem:
 
     def generalised_forces(self, phi_c, p):
         """Tyre forces on the bridge modes (total) and on the vehicle DOFs (net of static)."""
-        return -phi_c @ p, self.contact_matrix.T @ (p - self.static_load)
+        return -jnp.sum(phi_c * p[:, None], axis=0), matvec(self.contact_matrix.T, p - self.static_load)
 
     def solve_forces(self, phi_c, stepper, gap0, rate0, kappa_s, kappa_v, guess):
         """Tyre forces of the step; ``gap0``/``rate0`` are those with P = 0 added."""
-        s_mat = (phi_c * stepper.inv_bridge[:, None]).T @ phi_c
+        s_mat = jnp.sum(phi_c[:, None, :] * (phi_c * stepper.inv_bridge)[None, :, :], axis=-1)
         if self.n_vehicle_dof:
             s_mat = s_mat + stepper.flex_vehicle
         solved, forced = np.asarray(self.solved, int), np.asarray(self.forced, int)
         p = self.static_load
         if forced.size:
             pf = self.static_load[forced]
-            gap0 = gap0 - kappa_s * (s_mat[:, forced] @ pf)
-            rate0 = rate0 - kappa_v * (s_mat[:, forced] @ pf)
+            gap0 = gap0 - kappa_s * matvec(s_mat[:, forced], pf)
+            rate0 = rate0 - kappa_v * matvec(s_mat[:, forced], pf)
         if not solved.size:
             return p, gap0, jnp.zeros((), gap0.dtype)
         ps, gs, _, res = solve_axle_forces(
@@ -120,7 +121,7 @@ class CoupledSystem:
             self.tyre_stiffness[solved], self.tyre_damping[solved], self.static_compression[solved], guess[solved],
         )
         p = p.at[solved].set(ps)
-        gap = (gap0 - kappa_s * (s_mat[:, solved] @ ps)).at[solved].set(gs)
+        gap = (gap0 - kappa_s * matvec(s_mat[:, solved], ps)).at[solved].set(gs)
         return p, gap, res
 
 
@@ -313,8 +314,23 @@ def _static_start(system: CoupledSystem, drive0):
     return jax.lax.fori_loop(0, system.law.iterations, newton, y)
 
 
-@partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes"))
-def _run(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes) -> Result:
+def _cast(tree, dtype):
+    """Cast the floating leaves of a pytree to ``dtype``."""
+    def cast(a):
+        return a.astype(dtype) if jnp.issubdtype(jnp.result_type(a), jnp.floating) else a
+
+    return jax.tree_util.tree_map(cast, tree)
+
+
+def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes, dtype=None):
+    """Everything the time loop needs, built once outside it (traceable).
+
+    The modal decomposition and the static start are always computed in
+    float64; with ``dtype=float32`` only the time loop runs in float32 (its
+    modal coordinates and equilibrium-relative vehicle DOFs are well scaled,
+    whereas a float32 eigensolve of the beam would not resolve mode 1).
+    Returns ``(system, stepper, state0, rest, t, x, drive)``.
+    """
     system = build_system(beam, moving, contact, gravity, n_modes)
     t = dt * jnp.arange(n_steps + 1)
     x, drive = _drive(beam, moving, road, t)
@@ -322,21 +338,65 @@ def _run(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_mod
     rest = jax.tree_util.tree_map(lambda a: a[1:], drive)
     stepper = integrator.factorise(system, dt)
     state0 = integrator.init(system, stepper, first, _static_start(system, first))
+    if dtype is not None and jnp.dtype(dtype) != jnp.result_type(float):
+        system, stepper, state0, rest = _cast((system, stepper, state0, rest), dtype)
+    return system, stepper, state0, rest, t, x, drive
+
+
+def auto_checkpoint(n_steps: int) -> int:
+    """Default block length for checkpointing: √n steps, so reverse mode keeps
+    O(√n) states instead of n."""
+    return max(int(math.ceil(math.sqrt(n_steps))), 1)
+
+
+def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=None):
+    """Run the time loop; ``emit(state)`` picks what is kept per step.
+
+    Returns the stacked outputs with the start state's first. Steps run in a
+    scan over blocks of ``checkpoint_every`` steps, each block under
+    ``jax.checkpoint``: the reverse pass stores one state per block and
+    recomputes inside a block, so gradient memory grows as n/b + b instead of
+    n (b = √n by default). Forward runs are unaffected.
+    """
+    n = jax.tree_util.tree_leaves(rest)[0].shape[0]
 
     def body(state, d):
         new = integrator.step(system, stepper, state, d)
-        return new, new
+        return new, emit(new)
 
-    _, hist = jax.lax.scan(body, state0, rest)
-    hist = jax.tree_util.tree_map(lambda a0, a: jnp.concatenate([a0[None], a], axis=0), state0, hist)
+    block = auto_checkpoint(n) if checkpoint_every is None else int(checkpoint_every)
+    if block <= 0 or block >= n:
+        _, hist = jax.lax.scan(body, state0, rest)
+    else:
+        n_blocks = -(-n // block)
+        pad = n_blocks * block - n
+
+        def blocks(a):
+            a = jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)], axis=0) if pad else a
+            return a.reshape((n_blocks, block) + a.shape[1:])
+
+        run_block = jax.checkpoint(lambda st, blk: jax.lax.scan(body, st, blk))
+        _, hist = jax.lax.scan(run_block, state0, jax.tree_util.tree_map(blocks, rest))
+        hist = jax.tree_util.tree_map(lambda a: a.reshape((n_blocks * block,) + a.shape[2:])[:n], hist)
+    return jax.tree_util.tree_map(lambda a0, a: jnp.concatenate([a0[None], a], axis=0), emit(state0), hist)
+
+
+@partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every"))
+def _run(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes, dtype=None,
+         checkpoint_every=None) -> Result:
+    system, stepper, state0, rest, t, x, drive = prepare(
+        beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
+        dtype=dtype)
+    hist = integrate(integrator, system, stepper, state0, rest, lambda s: s, checkpoint_every)
     names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())
+    t, x, road_elev = _cast((t, x, drive["road"]), hist.q.dtype)
     return Result(
         t=t, axle_position=x, vehicle_displacement=hist.y, vehicle_velocity=hist.yd,
         vehicle_acceleration=hist.ydd, contact_force=hist.p,
-        contact_displacement=hist.gap + hist.y @ system.contact_matrix.T, road_elevation=drive["road"],
+        contact_displacement=hist.gap + hist.y @ system.contact_matrix.T, road_elevation=road_elev,
         modal_displacement=hist.q, modal_velocity=hist.qd, modal_acceleration=hist.qdd,
         modal_stiffness=system.bridge_stiffness,
-        mode_shapes=system.mode_shapes, length=beam.length, static_load=system.static_load,
+        mode_shapes=system.mode_shapes, length=_cast(beam.length, hist.q.dtype), static_load=system.static_load,
         contact_residual=hist.residual, n_elements=beam.n_elements, dof_names=names,
     )
 
@@ -355,6 +415,8 @@ def simulate(
     duration=None,
     n_modes: int | None = None,
     gravity=9.81,
+    dtype=None,
+    checkpoint_every: int | None = None,
 ) -> Result:
     """Simulate vehicles crossing a beam; returns a :class:`Result`.
 
@@ -368,7 +430,11 @@ def simulate(
     ``duration`` (s) defaults to the time the last axle leaves the span and
     must be given when speeds are traced (``vmap``/``grad`` over speed).
     ``n_modes`` truncates the bridge modal basis (default: all modes, exact).
-    ``gravity`` m/s².
+    ``gravity`` m/s². ``dtype``: ``None`` (float64) or ``jnp.float32`` to run
+    the time loop in float32 (set-up still in float64; within 1 % of float64
+    on the seed cases, see ``tests/test_precision.py``).
+    ``checkpoint_every``: block length (steps) of the reverse-mode
+    checkpointing, default √n_steps; ``0`` stores every step.
 
     At t = 0 the vehicles are at rest in static equilibrium on the road, the
     bridge undeformed. Works under ``jit``, ``vmap`` and ``grad``; computes in
@@ -405,8 +471,24 @@ def simulate(
     if road is not None and v.is_concrete((road.x, [(mv.speed, mv.start, mv.acceleration, mv.vehicle.offsets())
                                                     for mv in moving])):
         _check_road_covers(road, beam, moving, n_steps * float(dt))
+    dtype = _check_dtype(dtype)
+    if checkpoint_every is not None:
+        v.check_int("checkpoint_every", checkpoint_every, 0)
     return _run(beam, moving, road, contact, v.as_float(dt), v.as_float(gravity),
-                integrator=integrator, n_steps=n_steps, n_modes=n_modes)
+                integrator=integrator, n_steps=n_steps, n_modes=n_modes, dtype=dtype,
+                checkpoint_every=checkpoint_every)
+
+
+def _check_dtype(dtype):
+    if dtype is None:
+        return None
+    try:
+        dt_ = jnp.dtype(dtype)
+    except TypeError:
+        raise ValueError(f"dtype: must be float64 or float32, got {dtype!r}") from None
+    if dt_ not in (jnp.dtype("float64"), jnp.dtype("float32")):
+        raise ValueError(f"dtype: must be float64 or float32, got {dtype!r}")
+    return None if dt_ == jnp.dtype("float64") else "float32"
 
 
 def _check_beam(beam: Beam) -> None:
