@@ -21,3 +21,8 @@ __all__ = [
     "Profile", "iso8608", "Result", "simulate", "amplitude_spectrum", "spectral_peak", "HalfCar",
     "LinearVehicle", "MovingForce", "MovingVehicle", "QuarterCar", "SprungMass", "__version__",
 ]
+
+from ._road import RandomRoad  # noqa: E402
+from ._sweep import CHANNELS, load_sweep, sweep  # noqa: E402
+
+__all__ += ["RandomRoad", "CHANNELS", "load_sweep", "sweep"]

@@ -138,8 +138,10 @@ class HHT(_AlphaMethod):
     """Hilber–Hughes–Taylor α-method; ``alpha`` in [−1/2, 0].
 
     Default −0.41421: Abaqus "moderate dissipation" (β = 0.5, γ = 0.91421),
-    the seed's choice. Second-order accurate; unconditionally stable for
-    α ∈ [−1/3, 0]; α = 0 is the trapezoidal rule.
+    the seed's choice. Second-order accurate in displacement and velocity;
+    Hilber et al. prove unconditional stability for α ∈ [−1/3, 0]. Abaqus
+    accepts down to −1/2, and so does this class, but the seed's default lies
+    outside the range analysed by Hilber et al. α = 0 is the trapezoidal rule.
     """
 
     alpha: float = -0.41421

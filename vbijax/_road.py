@@ -148,3 +148,31 @@ def _harmonic_sum(s, n, amp, theta, block=256):
 
     chunks = tuple(a.reshape(-1, block) for a in (n, amp, theta))
     return jax.lax.scan(add, jnp.zeros_like(s), chunks)[0]
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomRoad:
+    """Recipe for ISO 8608 roads, one realisation per ``jax.random`` key.
+
+    Holds the arguments of :func:`iso8608` (all but the key); used by
+    :func:`vbijax.sweep` to draw a road per scenario inside ``vmap``.
+    """
+
+    road_class: str = "A"
+    length: float = 100.0
+    start: float = 0.0
+    dx: float = 0.01
+    gd: float | None = None
+    n0: float = 0.1
+    waviness: float = 2.0
+    band: tuple = (0.001, 10.0)
+    dn: float | None = None
+    patch_length: float | None = None
+
+    def __post_init__(self):
+        # Draw once on a dummy key: the same checks as iso8608, eagerly.
+        self.sample(jax.random.PRNGKey(0))
+
+    def sample(self, key) -> Profile:
+        return iso8608(key, self.road_class, self.length, start=self.start, dx=self.dx, gd=self.gd, n0=self.n0,
+                       waviness=self.waviness, band=tuple(self.band), dn=self.dn, patch_length=self.patch_length)

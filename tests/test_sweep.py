@@ -1,0 +1,183 @@
+"""vb.sweep: agreement with simulate, chunking, resumable stores, sharding, bad input."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import vbijax as vb
+from conftest import HC_VEHICLE
+
+SMALL = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=12, damping_ratio=0.03)
+ROAD = vb.RandomRoad("A", length=50.0, start=-7.0)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    beam = vb.Beam.uniform(**SMALL)
+    veh = vb.HalfCar(**HC_VEHICLE)
+    n = 7
+    factors = np.asarray(1 - 0.3 * jax.random.uniform(jax.random.PRNGKey(1), (n, 12)))
+    speeds = np.linspace(8.0, 12.0, n)
+    masses = np.linspace(11000.0, 13000.0, n)
+    return beam, veh, factors, speeds, masses
+
+
+def _kw(setup):
+    beam, veh, factors, speeds, masses = setup
+    return dict(speed=speeds, dt=2e-3, road=ROAD, vehicle_params={"body_mass": masses}, chunk_size=3,
+                outputs=("vehicle_acceleration", "midspan_acceleration", "contact_force"), progress=False)
+
+
+def test_sweep_matches_simulate(setup):
+    beam, veh, factors, speeds, masses = setup
+    out = vb.sweep(beam, veh, factors, **_kw(setup))
+    keys = jax.random.split(jax.random.PRNGKey(0), len(speeds))
+    assert out["vehicle_acceleration"].shape[:2] == (7, out["t"].size)
+    for i in (0, 4, 6):
+        import dataclasses
+
+        res = vb.simulate(beam.with_stiffness_factors(factors[i]), dataclasses.replace(veh, body_mass=masses[i]),
+                          speed=speeds[i], dt=2e-3, road=ROAD.sample(keys[i]))
+        n = out["n_samples"][i]
+        assert n == res.t.size
+        # Same arithmetic up to the run length and checkpoint blocks: round-off only.
+        for got, ref in ((out["vehicle_acceleration"][i, :n], res.vehicle_acceleration),
+                         (out["midspan_acceleration"][i, :n], res.bridge_acceleration(SMALL["length"] / 2))):
+            ref = np.asarray(ref)
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+        np.testing.assert_allclose(out["contact_force"][i, :n], res.contact_force, rtol=1e-10)
+        assert np.all(np.isnan(out["vehicle_acceleration"][i, n:]))
+
+
+_CRASH = textwrap.dedent("""
+    import os, signal, sys
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+    import vbijax as vb
+    from vbijax import _sweep
+    sys.path.insert(0, {tests!r})
+    from test_sweep import ROAD, SMALL, HC_VEHICLE
+    d = np.load({inputs!r})
+    written = []
+    real = _sweep._atomic_savez
+    def savez(path, **arrays):
+        real(path, **arrays)
+        if path.name.startswith("chunk_"):
+            written.append(path)
+            if len(written) == 2:
+                (path.parent / ".chunk_000009.npz.tmp-1").write_bytes(b"half-written")
+                os.kill(os.getpid(), signal.SIGKILL)
+    _sweep._atomic_savez = savez
+    vb.sweep(vb.Beam.uniform(**SMALL), vb.HalfCar(**HC_VEHICLE), d["factors"], speed=d["speeds"], dt=2e-3,
+             road=ROAD, vehicle_params={{"body_mass": d["masses"]}}, chunk_size=2, store={store!r},
+             outputs=("vehicle_acceleration", "midspan_acceleration", "contact_force"), progress=False)
+""")
+
+
+def test_store_resumes_after_sigkill_bit_identical(setup, tmp_path):
+    beam, veh, factors, speeds, masses = setup
+    kw = {**_kw(setup), "chunk_size": 2}
+    np.savez(tmp_path / "in.npz", factors=factors, speeds=speeds, masses=masses)
+    store = tmp_path / "store"
+    script = _CRASH.format(tests=str(Path(__file__).parent), inputs=str(tmp_path / "in.npz"), store=str(store))
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    assert sorted(p.name for p in store.glob("chunk_*.npz")) == ["chunk_000000.npz", "chunk_000001.npz"]
+    with pytest.raises(ValueError, match="incomplete"):
+        vb.load_sweep(store)
+    resumed = vb.sweep(beam, veh, factors, **kw, store=store)
+    fresh = vb.sweep(beam, veh, factors, **kw)
+    for name in kw["outputs"]:
+        assert np.array_equal(resumed[name], fresh[name], equal_nan=True), name
+    loaded = vb.load_sweep(store)
+    np.testing.assert_array_equal(loaded["stiffness_factors"], factors)
+    np.testing.assert_array_equal(loaded["speed"], speeds)
+    np.testing.assert_array_equal(loaded["vehicle_params.body_mass"], masses)
+    assert loaded["manifest"]["n_scenarios"] == 7
+    # A store from different inputs is refused, never mixed.
+    with pytest.raises(ValueError, match="store: .* holds a sweep of different inputs"):
+        vb.sweep(beam, veh, factors * 0.99, **kw, store=store)
+    with pytest.raises(ValueError, match="store: .* is a file"):
+        vb.sweep(beam, veh, factors, **kw, store=tmp_path / "in.npz")
+
+
+_TWO_DEVICES = textwrap.dedent("""
+    import os
+    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np, sys
+    import vbijax as vb
+    sys.path.insert(0, {tests!r})
+    from test_sweep import ROAD, SMALL, HC_VEHICLE
+    assert len(jax.devices()) == 2
+    d = np.load({inputs!r})
+    out = vb.sweep(vb.Beam.uniform(**SMALL), vb.HalfCar(**HC_VEHICLE), d["factors"], speed=d["speeds"], dt=2e-3,
+                   road=ROAD, vehicle_params={{"body_mass": d["masses"]}}, chunk_size=3,
+                   outputs=("vehicle_acceleration", "midspan_acceleration", "contact_force"), progress=False)
+    np.savez({result!r}, **{{k: out[k] for k in ("vehicle_acceleration", "midspan_acceleration", "contact_force")}})
+""")
+
+
+def test_two_devices_identical_to_one(setup, tmp_path):
+    beam, veh, factors, speeds, masses = setup
+    np.savez(tmp_path / "in.npz", factors=factors, speeds=speeds, masses=masses)
+    script = _TWO_DEVICES.format(tests=str(Path(__file__).parent), inputs=str(tmp_path / "in.npz"),
+                                 result=str(tmp_path / "two.npz"))
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    one = vb.sweep(beam, veh, factors, **_kw(setup))
+    with np.load(tmp_path / "two.npz") as two:
+        for name in two.files:
+            np.testing.assert_allclose(two[name], one[name], rtol=1e-12, atol=0, equal_nan=True)
+
+
+def test_bad_input(setup):
+    beam, veh, factors, speeds, masses = setup
+    kw = dict(dt=2e-3, progress=False)
+    with pytest.raises(ValueError, match=r"speed: .*shape \(7,\)"):
+        vb.sweep(beam, veh, factors, speed=speeds[:5], **kw)
+    with pytest.raises(ValueError, match=r"vehicle_params\['body_mass'\]: .*shape \(7,\)"):
+        vb.sweep(beam, veh, factors, vehicle_params={"body_mass": masses[:3]}, **kw)
+    with pytest.raises(ValueError, match="chunk_size: must be an integer >= 1"):
+        vb.sweep(beam, veh, factors, chunk_size=0, **kw)
+    with pytest.raises(ValueError, match=r"stiffness_factors: must have shape \(n_scenarios, 12\)"):
+        vb.sweep(beam, veh, factors[:, :5], **kw)
+    with pytest.raises(ValueError, match="outputs: unknown channel 'velocity'"):
+        vb.sweep(beam, veh, factors, outputs=("velocity",), **kw)
+    with pytest.raises(ValueError, match="vehicle_params: HalfCar has no field 'mass'"):
+        vb.sweep(beam, veh, factors, vehicle_params={"mass": masses}, **kw)
+    with pytest.raises(ValueError, match="HalfCar.body_mass"):
+        vb.sweep(beam, veh, factors, vehicle_params={"body_mass": -masses}, **kw)
+    with pytest.raises(ValueError, match=r"road: covers"):
+        vb.sweep(beam, veh, factors, road=vb.RandomRoad("A", length=10.0), **kw)
+
+
+def test_gradient_memory_is_bounded_by_checkpointing():
+    # 10⁴ steps of the seed half car: reverse-mode temporaries from XLA's
+    # compiled memory analysis, with the default √n checkpoint blocks.
+    beam = vb.Beam.uniform(**{**SMALL, "n_elements": 50})
+    veh = vb.HalfCar(**HC_VEHICLE)
+
+    def grad_temp_bytes(checkpoint_every):
+        def loss(f):
+            res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=2.73, dt=1e-3,
+                              checkpoint_every=checkpoint_every)
+            return jnp.sum(res.vehicle_acceleration**2)
+
+        compiled = jax.jit(jax.grad(loss)).lower(jnp.ones(50)).compile()
+        return compiled.memory_analysis().temp_size_in_bytes
+
+    with_ckpt = grad_temp_bytes(None)
+    without = grad_temp_bytes(0)
+    assert with_ckpt < 200e6
+    assert with_ckpt < without / 10

@@ -1,0 +1,368 @@
+"""Batched damage-scenario sweeps: chunked ``vmap``, device sharding, resumable stores.
+
+A sweep runs ``n_scenarios`` crossings that share the beam, the vehicle type
+and the integrator, and differ in stiffness factors, speed, selected vehicle
+parameters and the road realisation. Scenarios go through the simulator in
+chunks of ``chunk_size`` (bounded memory), each chunk one ``jit(vmap(·))``
+call whose batch axis is sharded over the local devices; only the requested
+output channels are kept per step. With ``store=PATH`` each finished chunk is
+written atomically (temporary file + rename) beside a manifest of the inputs,
+so an interrupted sweep resumes where it stopped and ends bit-identical to an
+uninterrupted one. In a multi-process job (``jax.distributed.initialize()``)
+process ``p`` of ``P`` runs chunks ``p, p + P, …`` into the shared store.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+from functools import partial
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _validate as v
+from ._beam import Beam, interpolate
+from ._contact import LinearContact
+from ._integrator import HHT, _AlphaMethod
+from ._road import Profile, RandomRoad
+from ._simulate import _check_beam, _check_dtype, integrate, prepare
+from ._small import matvec
+from ._vehicle import MovingVehicle
+
+FORMAT = "vbijax-sweep/1"
+
+#: Output channels and what they hold per step (n_t leading axis added).
+CHANNELS = {
+    "vehicle_acceleration": "(n_vehicle_dofs,) m/s², rad/s²",
+    "vehicle_velocity": "(n_vehicle_dofs,) m/s, rad/s",
+    "vehicle_displacement": "(n_vehicle_dofs,) m, rad, from static equilibrium",
+    "contact_force": "(n_axles,) N, compression positive",
+    "contact_displacement": "(n_axles,) m, beam deflection + road at each contact point",
+    "midspan_acceleration": "() m/s² at x = L/2",
+    "midspan_velocity": "() m/s at x = L/2",
+    "midspan_displacement": "() m at x = L/2",
+    "bridge_acceleration": "(n_points,) m/s² at bridge_points",
+    "bridge_velocity": "(n_points,) m/s at bridge_points",
+    "bridge_displacement": "(n_points,) m at bridge_points",
+}
+
+
+def _emitter(outputs, system, shapes_mid, shapes_pts):
+    def modal(q, shapes):
+        return jnp.sum(shapes * q, axis=-1)
+
+    def emit(s):
+        out = {}
+        for name in outputs:
+            if name == "vehicle_acceleration":
+                out[name] = s.ydd
+            elif name == "vehicle_velocity":
+                out[name] = s.yd
+            elif name == "vehicle_displacement":
+                out[name] = s.y
+            elif name == "contact_force":
+                out[name] = s.p
+            elif name == "contact_displacement":
+                out[name] = s.gap + matvec(system.contact_matrix, s.y)
+            else:
+                field, where = name.split("_")
+                q = {"acceleration": s.qdd, "velocity": s.qd, "displacement": s.q}[where]
+                out[name] = modal(q, shapes_mid)[0] if field == "midspan" else modal(q, shapes_pts)
+        return out
+
+    return emit
+
+
+def _scenario_fn(beam, vehicle, road, contact, integrator, start, dt, gravity, n_steps, n_modes, dtype,
+                 outputs, bridge_points, checkpoint_every):
+    """One crossing → dict of requested channels, (n_steps + 1, …) each."""
+
+    def one(factors, speed, vparams, key):
+        b = dataclasses.replace(beam, stiffness_factors=factors)
+        veh = dataclasses.replace(vehicle, **vparams) if vparams else vehicle
+        prof = road.sample(key) if isinstance(road, RandomRoad) else road
+        moving = (MovingVehicle(veh, speed, start, 0.0),)
+        system, stepper, state0, rest, *_ = prepare(
+            b, moving, prof, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
+            dtype=dtype)
+        pts = jnp.concatenate([jnp.atleast_1d(b.length / 2), jnp.asarray(bridge_points, b.length.dtype)])
+        shapes = interpolate(system.mode_shapes, pts, b.length, b.n_elements).astype(system.mode_shapes.dtype)
+        emit = _emitter(outputs, system, shapes[:1], shapes[1:])
+        return integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
+
+    return one
+
+
+def _as_batch(name, value, n, shape=()):
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == shape:
+        return np.broadcast_to(arr, (n,) + shape).copy()
+    if arr.shape != (n,) + shape:
+        raise ValueError(f"{name}: must be a scalar or have shape {(n,) + shape} (one per scenario), got {arr.shape}")
+    return arr
+
+
+def _hash_inputs(static: dict, arrays: dict) -> str:
+    h = hashlib.sha256(json.dumps(static, sort_keys=True, default=str).encode())
+    for key in sorted(arrays):
+        a = np.ascontiguousarray(arrays[key])
+        h.update(key.encode() + str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
+    return h.hexdigest()
+
+
+def _leaf_bytes(tree) -> dict:
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    out = {f"config_leaf_{i}": np.asarray(leaf) for i, leaf in enumerate(leaves)}
+    return out, str(treedef)
+
+
+def _atomic_savez(path: Path, **arrays) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _chunk_path(store: Path, i: int) -> Path:
+    return store / f"chunk_{i:06d}.npz"
+
+
+def _open_store(store, manifest: dict, inputs: dict) -> Path:
+    store = Path(store)
+    if store.exists() and not store.is_dir():
+        raise ValueError(f"store: {store} exists and is a file; give a directory path")
+    mpath = store / "manifest.json"
+    if mpath.exists():
+        try:
+            old = json.loads(mpath.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"store: cannot read {mpath}: {exc}") from None
+        if old.get("format") != FORMAT or old.get("inputs_hash") != manifest["inputs_hash"]:
+            raise ValueError(
+                f"store: {store} holds a sweep of different inputs (manifest hash {old.get('inputs_hash', '?')[:12]}…,"
+                f" this sweep {manifest['inputs_hash'][:12]}…); use another path or delete the store")
+        return store
+    if store.exists() and any(store.iterdir()):
+        raise ValueError(f"store: {store} is a non-empty directory without a vbijax manifest")
+    store.mkdir(parents=True, exist_ok=True)
+    _atomic_savez(store / "inputs.npz", **inputs)
+    _atomic_write_text(mpath, json.dumps(manifest, indent=1, sort_keys=True))
+    return store
+
+
+def sweep(
+    beam: Beam,
+    vehicle,
+    stiffness_factors,
+    speed=10.0,
+    dt=1e-3,
+    road=None,
+    *,
+    outputs=("vehicle_acceleration", "midspan_acceleration"),
+    vehicle_params: dict | None = None,
+    road_keys=None,
+    bridge_points=(),
+    integrator: _AlphaMethod | None = None,
+    contact=None,
+    n_modes: int | None = None,
+    approach_length=0.0,
+    gravity=9.81,
+    dtype=None,
+    chunk_size: int = 256,
+    store=None,
+    progress: bool = True,
+    devices=None,
+    checkpoint_every: int | None = None,
+) -> dict:
+    """Run a batch of crossings; returns ``{channel: (n_scenarios, n_t, …)}`` plus ``t`` and ``n_samples``.
+
+    Scenario parameters (leading axis ``n_scenarios``): ``stiffness_factors``
+    (n_scenarios, n_elements) in (0, 1]; ``speed`` m/s, scalar or
+    (n_scenarios,); ``vehicle_params`` a dict of vehicle field names to
+    (n_scenarios,) arrays (e.g. ``{"body_mass": masses}``); ``road`` ``None``,
+    a :class:`Profile` shared by all, or a :class:`RandomRoad` drawn per
+    scenario from ``road_keys`` (n_scenarios, 2) (default: split of key 0).
+    ``outputs`` names channels of :data:`CHANNELS`; ``bridge_points`` (m) for
+    the ``bridge_*`` channels. All scenarios run for the longest crossing;
+    samples after a scenario's own end (last axle off the span) are NaN and
+    ``n_samples`` (n_scenarios,) gives each one's count.
+
+    ``chunk_size`` scenarios per ``vmap`` call (memory ∝ chunk_size); a
+    chunk is padded up to a multiple of the device count and the padding
+    dropped. ``store``: directory for a resumable run (see module docs).
+    """
+    v.require_x64("sweep")
+    if not isinstance(beam, Beam):
+        raise ValueError(f"beam: must be a vb.Beam, got {type(beam).__name__}")
+    if not hasattr(vehicle, "as_linear"):
+        raise ValueError(f"vehicle: must be a vbijax vehicle, got {type(vehicle).__name__}")
+    _check_beam(beam)
+    factors = np.asarray(stiffness_factors, dtype=float)
+    if factors.ndim != 2 or factors.shape[1] != beam.n_elements:
+        raise ValueError(f"stiffness_factors: must have shape (n_scenarios, {beam.n_elements}), got {factors.shape}")
+    n = factors.shape[0]
+    if n < 1:
+        raise ValueError("stiffness_factors: need at least one scenario")
+    v.check_range("stiffness_factors", factors, 0.0, 1.0, low_open=True)
+    speeds = _as_batch("speed", speed, n)
+    v.check_positive("speed", speeds)
+    v.check_positive("dt", dt)
+    v.check_nonnegative("approach_length", approach_length)
+    chunk_size = v.check_int("chunk_size", chunk_size, 1)
+    outputs = tuple(outputs)
+    if not outputs:
+        raise ValueError("outputs: name at least one channel")
+    for name in outputs:
+        if name not in CHANNELS:
+            raise ValueError(f"outputs: unknown channel {name!r}; allowed: {', '.join(CHANNELS)}")
+    if len(set(outputs)) != len(outputs):
+        raise ValueError(f"outputs: channels repeated in {outputs!r}")
+    points = np.atleast_1d(np.asarray(bridge_points, dtype=float))
+    if any(o.startswith("bridge_") for o in outputs) and points.size == 0:
+        raise ValueError("bridge_points: give positions (m) for the bridge_* channels")
+    L = float(beam.length)
+    if points.size and not np.all((points >= 0) & (points <= L)):
+        raise ValueError(f"bridge_points: must lie in [0, {L:g}] m, got {points.tolist()}")
+    vparams = {}
+    for key, val in (vehicle_params or {}).items():
+        if key not in {f.name for f in dataclasses.fields(vehicle)}:
+            raise ValueError(f"vehicle_params: {type(vehicle).__name__} has no field {key!r}")
+        vparams[key] = _as_batch(f"vehicle_params[{key!r}]", val, n)
+    batched_vehicle = dataclasses.replace(vehicle, **vparams) if vparams else vehicle  # validates them
+    if road is not None and not isinstance(road, (Profile, RandomRoad)):
+        raise ValueError(f"road: must be None, a vb.Profile or a vb.RandomRoad, got {type(road).__name__}")
+    if isinstance(road, RandomRoad):
+        keys = np.asarray(jax.random.split(jax.random.PRNGKey(0), n) if road_keys is None else road_keys)
+        if keys.shape != (n, 2):
+            raise ValueError(f"road_keys: must have shape ({n}, 2) (raw uint32 keys), got {keys.shape}")
+        keys = keys.astype(np.uint32)
+    else:
+        if road_keys is not None:
+            raise ValueError("road_keys: only used with road=vb.RandomRoad(...)")
+        keys = np.zeros((n, 2), np.uint32)
+    integrator = HHT() if integrator is None else integrator
+    contact = LinearContact() if contact is None else contact
+    dtype = _check_dtype(dtype)
+
+    # Run length: the longest crossing; each scenario's own sample count.
+    offsets = np.asarray(batched_vehicle.offsets(), dtype=float)
+    span = L + approach_length + (offsets.max(axis=0) if offsets.ndim > 1 else offsets.max())
+    t_end = np.broadcast_to(span, (n,)) / speeds
+    own = np.ceil(t_end / float(dt) - 1e-6).astype(int)
+    n_steps = int(own.max())
+    n_samples = own + 1
+    if isinstance(road, (Profile, RandomRoad)):
+        x0 = float(road.x[0]) if isinstance(road, Profile) else float(road.start)
+        x1 = float(road.x[-1]) if isinstance(road, Profile) else float(road.start + road.length)
+        far = -approach_length + speeds.max() * n_steps * float(dt)
+        near = -approach_length - float(np.max(offsets))
+        if near < x0 - 1e-9 or far > x1 + 1e-9:
+            raise ValueError(f"road: covers [{x0:g}, {x1:g}] m but the sweep's axles travel over [{near:g}, {far:g}] m"
+                             " (all scenarios run for the longest crossing); extend it")
+
+    devs = list(jax.local_devices() if devices is None else devices)
+    n_dev = len(devs)
+    padded_chunk = -(-min(chunk_size, n) // n_dev) * n_dev
+    n_chunks = -(-n // padded_chunk)
+
+    config = (beam, vehicle, road if isinstance(road, Profile) else None, contact)
+    leaf_arrays, treedef = _leaf_bytes(config)
+    static = {
+        "format": FORMAT, "treedef": treedef, "road": repr(road) if isinstance(road, RandomRoad) else None,
+        "integrator": repr(integrator), "dt": float(dt), "gravity": float(gravity), "n_modes": n_modes,
+        "dtype": dtype or "float64", "outputs": outputs, "bridge_points": points.tolist(),
+        "approach_length": float(approach_length), "chunk_size": padded_chunk, "n_steps": n_steps,
+        "checkpoint_every": checkpoint_every, "vehicle_params": sorted(vparams),
+    }
+    inputs = {"stiffness_factors": factors, "speed": speeds, "road_keys": keys, "n_samples": n_samples,
+              **{f"vehicle_params.{k}": a for k, a in vparams.items()}}
+    manifest = {**static, "inputs_hash": _hash_inputs(static, {**inputs, **leaf_arrays}), "n_scenarios": n,
+                "n_chunks": n_chunks, "channels": {o: CHANNELS[o] for o in outputs}}
+    store_path = None if store is None else _open_store(store, manifest, inputs)
+    n_proc, proc = jax.process_count(), jax.process_index()
+    if n_proc > 1 and store_path is None:
+        raise ValueError("store: a multi-process sweep needs a store shared by all processes")
+
+    one = _scenario_fn(beam, vehicle, road, contact, integrator, -float(approach_length), v.as_float(dt),
+                       v.as_float(gravity), n_steps, n_modes, dtype, outputs, points, checkpoint_every)
+    mesh = jax.sharding.Mesh(np.array(devs), ("batch",))
+    batch_sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+    run_chunk = jax.jit(jax.vmap(one))
+    t_grid = float(dt) * np.arange(n_steps + 1)
+
+    mine = [i for i in range(n_chunks) if i % n_proc == proc]
+    results = {}
+    from tqdm.auto import tqdm
+
+    for i in tqdm(mine, desc="sweep", unit="chunk", disable=not progress):
+        if store_path is not None and _chunk_path(store_path, i).exists():
+            continue
+        lo, hi = i * padded_chunk, min((i + 1) * padded_chunk, n)
+        idx = np.minimum(np.arange(lo, lo + padded_chunk), n - 1)  # pad with the last scenario
+        args = (factors[idx], speeds[idx], {k: a[idx] for k, a in vparams.items()}, keys[idx])
+        args = jax.device_put(args, batch_sharding)
+        out = jax.device_get(run_chunk(*args))
+        out = {k: np.array(a[: hi - lo]) for k, a in out.items()}
+        for a in out.values():
+            _mask_after_end(a, n_samples[lo:hi])
+        if store_path is not None:
+            _atomic_savez(_chunk_path(store_path, i), **out)
+        else:
+            results[i] = out
+
+    if n_proc > 1:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices("vbijax.sweep")
+    if store_path is not None:
+        return load_sweep(store_path)
+    merged = {k: np.concatenate([results[i][k] for i in range(n_chunks)]) for k in outputs}
+    return {**merged, "t": t_grid, "n_samples": n_samples}
+
+
+def _mask_after_end(a, counts):
+    for j, c in enumerate(counts):
+        a[j, c:] = np.nan
+
+
+def load_sweep(path) -> dict:
+    """Read a finished sweep store: the output channels (n_scenarios, n_t, …),
+    ``t``, ``n_samples``, the scenario parameters (``stiffness_factors``,
+    ``speed``, ``road_keys``, ``vehicle_params.*``) and the ``manifest``."""
+    store = Path(path)
+    mpath = store / "manifest.json"
+    if not mpath.is_file():
+        raise ValueError(f"store: no sweep manifest at {mpath}")
+    manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    if manifest.get("format") != FORMAT:
+        raise ValueError(f"store: {store} is not a {FORMAT} store")
+    missing = [i for i in range(manifest["n_chunks"]) if not _chunk_path(store, i).exists()]
+    if missing:
+        raise ValueError(f"store: {store} is incomplete ({len(missing)} of {manifest['n_chunks']} chunks missing); "
+                         "rerun the same sweep to finish it")
+    with np.load(store / "inputs.npz", allow_pickle=False) as f:
+        inputs = {k: f[k] for k in f.files}
+    chunks = []
+    for i in range(manifest["n_chunks"]):
+        with np.load(_chunk_path(store, i), allow_pickle=False) as f:
+            chunks.append({k: f[k] for k in f.files})
+    out = {k: np.concatenate([c[k] for c in chunks]) for k in manifest["outputs"]}
+    t = manifest["dt"] * np.arange(manifest["n_steps"] + 1)
+    return {**out, "t": t, **inputs, "manifest": manifest}
