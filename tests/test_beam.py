@@ -87,3 +87,18 @@ def test_mode_shapes_are_mass_normalised(qc_beam):
     shape = qc_beam.mode_shapes(x, 1)[:, 0]
     ref = np.sin(np.pi * np.asarray(x) / 25.0)
     np.testing.assert_allclose(np.asarray(shape) / float(shape[5]), ref, atol=1e-6)
+
+
+def test_subspace_modes_match_full_eigensolve(hc_beam):
+    # One subspace step from the undamaged modes: Rayleigh–Ritz values are
+    # upper bounds converging as (λ_i/λ_{p+1})²; measured ~1e-8 for 12 of 99 modes.
+    for start, end, loss in [(10.0, 12.5, 0.3), (2.0, 4.0, 0.5)]:
+        beam = hc_beam.with_stiffness_factors(vb.zone_factors(hc_beam, start, end, loss))
+        w, phi = beam.modes(12, method="auto")
+        w2_full, phi_full = beam._eigen()
+        rel = np.asarray(w) / np.sqrt(np.asarray(w2_full[:12])) - 1
+        assert np.all(rel > -1e-8) and np.all(rel < 1e-6)
+        np.testing.assert_allclose(phi.T @ beam.mass_matrix() @ phi, np.eye(12), atol=1e-10)
+        # Mode shapes agree up to sign.
+        dots = np.abs(np.sum(np.asarray(phi * (beam.mass_matrix() @ phi_full[:, :12])), axis=0))
+        np.testing.assert_allclose(dots, 1.0, atol=1e-6)

@@ -136,9 +136,13 @@ def test_two_devices_identical_to_one(setup, tmp_path):
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     one = vb.sweep(beam, veh, factors, **_kw(setup))
+    # Each device compiles for its own share of the chunk (2 of 4 padded
+    # scenarios here), so XLA may vectorise differently: equal to round-off.
     with np.load(tmp_path / "two.npz") as two:
         for name in two.files:
-            np.testing.assert_allclose(two[name], one[name], rtol=1e-12, atol=0, equal_nan=True)
+            ref = one[name]
+            np.testing.assert_allclose(two[name], ref, rtol=0, atol=1e-10 * np.nanmax(np.abs(ref)), equal_nan=True)
+            assert np.array_equal(np.isnan(two[name]), np.isnan(ref))
 
 
 def test_bad_input(setup):

@@ -79,24 +79,30 @@ def _emitter(outputs, system, shapes_mid, shapes_pts):
     return emit
 
 
-def _scenario_fn(beam, vehicle, road, contact, integrator, start, dt, gravity, n_steps, n_modes, dtype,
-                 outputs, bridge_points, checkpoint_every):
-    """One crossing → dict of requested channels, (n_steps + 1, …) each."""
+@partial(jax.jit, static_argnames=("integrator", "road_spec", "n_steps", "n_modes", "dtype", "outputs",
+                                   "checkpoint_every"))
+def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors, speeds, vparams, keys, *,
+               integrator, road_spec, n_steps, n_modes, dtype, outputs, checkpoint_every):
+    """A chunk of crossings → dict of requested channels, (chunk, n_steps + 1, …) each.
 
-    def one(factors, speed, vparams, key):
-        b = dataclasses.replace(beam, stiffness_factors=factors)
-        veh = dataclasses.replace(vehicle, **vparams) if vparams else vehicle
-        prof = road.sample(key) if isinstance(road, RandomRoad) else road
+    Module-level and jitted on its static configuration, so that every chunk
+    and every later sweep of the same shapes reuses one compilation.
+    """
+
+    def one(f, speed, vp, key):
+        b = dataclasses.replace(beam, stiffness_factors=f)
+        veh = dataclasses.replace(vehicle, **vp) if vp else vehicle
+        prof = road_spec.sample(key) if road_spec is not None else road
         moving = (MovingVehicle(veh, speed, start, 0.0),)
         system, stepper, state0, rest, *_ = prepare(
             b, moving, prof, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
             dtype=dtype)
-        pts = jnp.concatenate([jnp.atleast_1d(b.length / 2), jnp.asarray(bridge_points, b.length.dtype)])
+        pts = jnp.concatenate([jnp.atleast_1d(b.length / 2), points])
         shapes = interpolate(system.mode_shapes, pts, b.length, b.n_elements).astype(system.mode_shapes.dtype)
         emit = _emitter(outputs, system, shapes[:1], shapes[1:])
         return integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
 
-    return one
+    return jax.vmap(one)(factors, speeds, vparams, keys)
 
 
 def _as_batch(name, value, n, shape=()):
@@ -300,11 +306,13 @@ def sweep(
     if n_proc > 1 and store_path is None:
         raise ValueError("store: a multi-process sweep needs a store shared by all processes")
 
-    one = _scenario_fn(beam, vehicle, road, contact, integrator, -float(approach_length), v.as_float(dt),
-                       v.as_float(gravity), n_steps, n_modes, dtype, outputs, points, checkpoint_every)
     mesh = jax.sharding.Mesh(np.array(devs), ("batch",))
     batch_sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
-    run_chunk = jax.jit(jax.vmap(one))
+    shared = (beam, vehicle, road if isinstance(road, Profile) else None, contact, -float(approach_length),
+              v.as_float(dt), v.as_float(gravity), jnp.asarray(points))
+    static_kw = dict(integrator=integrator, road_spec=road if isinstance(road, RandomRoad) else None,
+                     n_steps=n_steps, n_modes=n_modes, dtype=dtype, outputs=outputs,
+                     checkpoint_every=checkpoint_every)
     t_grid = float(dt) * np.arange(n_steps + 1)
 
     mine = [i for i in range(n_chunks) if i % n_proc == proc]
@@ -318,7 +326,7 @@ def sweep(
         idx = np.minimum(np.arange(lo, lo + padded_chunk), n - 1)  # pad with the last scenario
         args = (factors[idx], speeds[idx], {k: a[idx] for k, a in vparams.items()}, keys[idx])
         args = jax.device_put(args, batch_sharding)
-        out = jax.device_get(run_chunk(*args))
+        out = jax.device_get(_run_chunk(*shared, *args, **static_kw))
         out = {k: np.array(a[: hi - lo]) for k, a in out.items()}
         for a in out.values():
             _mask_after_end(a, n_samples[lo:hi])
