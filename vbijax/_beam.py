@@ -264,13 +264,13 @@ class Beam:
         """
         free = self.free_dofs
         k = self.stiffness_matrix(flexural_rigidity)[np.ix_(free, free)]
-        m = self.mass_matrix()[np.ix_(free, free)]
-        chol = jnp.linalg.cholesky(m)
-        a = jax.scipy.linalg.solve_triangular(chol, k, lower=True)
-        a = jax.scipy.linalg.solve_triangular(chol, a.T, lower=True)
-        a = 0.5 * (a + a.T)
-        omega2, vecs = jnp.linalg.eigh(a)
-        phi_free = jax.scipy.linalg.solve_triangular(chol.T, vecs, lower=False)
+        # L⁻¹ with M = LLᵀ, as an explicit matrix: it depends on the mass only,
+        # so under vmap over stiffness it stays unbatched and the batched work
+        # is plain matrix products (batched triangular solves are slow on CPU).
+        linv = jnp.linalg.inv(jnp.linalg.cholesky(self.mass_matrix()[np.ix_(free, free)]))
+        a = linv @ k @ linv.T
+        omega2, vecs = jnp.linalg.eigh(0.5 * (a + a.T))
+        phi_free = linv.T @ vecs
         phi = jnp.zeros((self.n_dof, free.size), phi_free.dtype).at[free].set(phi_free)
         return omega2, phi
 
