@@ -22,6 +22,46 @@ __all__ = [
     "LinearVehicle", "MovingForce", "MovingVehicle", "QuarterCar", "SprungMass", "__version__",
 ]
 
+# Scenario files, result files and figures (the user-facing side).
+from ._io import (  # noqa: E402
+    IdentificationFile,
+    ResultFileError,
+    export_csv,
+    load_identification,
+    load_metadata,
+    load_points,
+    load_result,
+    save_identification,
+    save_result,
+)
+from ._plot import (  # noqa: E402
+    plot_contact,
+    plot_road,
+    plot_spectra,
+    plot_summary,
+    plot_sweep,
+    plot_time_histories,
+    plot_verification,
+    sweep_features,
+)
+from ._scenario import (  # noqa: E402
+    Scenario,
+    ScenarioError,
+    SweepPlan,
+    load_scenario,
+    load_sweep_file,
+    parse_scenario,
+    parse_sweep,
+    read_profile,
+)
+
+__all__ += [
+    "Scenario", "ScenarioError", "SweepPlan", "load_scenario", "parse_scenario", "load_sweep_file", "parse_sweep",
+    "read_profile", "ResultFileError", "save_result", "load_result", "load_metadata", "load_points", "export_csv",
+    "IdentificationFile", "save_identification", "load_identification", "plot_time_histories", "plot_spectra",
+    "plot_contact", "plot_road", "plot_summary", "plot_sweep", "sweep_features", "plot_verification",
+]
+
 from ._road import RandomRoad  # noqa: E402
 from ._sweep import CHANNELS, load_sweep, sweep  # noqa: E402
 

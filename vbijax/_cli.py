@@ -1,4 +1,9 @@
-"""The ``vbijax`` console script."""
+"""The ``vbijax`` console script: ``verify``, ``simulate``, ``sweep``, ``identify``, ``plot``.
+
+Every user mistake (a bad scenario, a missing file, a wrong option) ends in
+one line on stderr, ``vbijax COMMAND: error: ...``, and exit status 2; no
+Python traceback.
+"""
 
 from __future__ import annotations
 
@@ -6,19 +11,443 @@ import argparse
 import sys
 from pathlib import Path
 
+_EPILOG_SCENARIO = "Scenario keys, units and defaults: docs/SCENARIO.md; examples: examples/*.toml."
+#: What ``vbijax sweep`` adds to the store: the crossings' labels (read back by ``vbijax plot STORE/``).
+_SWEEP_JSON = "vbijax_sweep.json"
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="vbijax", description="Differentiable vehicle–bridge interaction simulator.")
-    sub = p.add_subparsers(dest="command", required=True)
-    ver = sub.add_parser("verify", help="rerun the seed's quarter-car and half-car verification cases",
-                         description="Rerun the seed's two verification cases; write fig_8_4.png, fig_8_5.png "
-                                     "and verification.md (frequencies in Hz, DFT peaks in Hz and m/s²).")
-    ver.add_argument("--out", type=Path, default=Path("verify_out"), help="output directory (default: verify_out)")
-    return p
+
+_OUT_OF_MEMORY = ("out of memory; increase dt, shorten the run, use fewer elements or n_modes (a sweep: a "
+                  "smaller --chunk-size)")
 
 
 class _UserError(Exception):
     pass
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (the usage goes to --help, not to every mistake)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _positive_float(unit: str):
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number ({unit}), got {text!r}") from None
+        if not (x > 0 and x < float("inf")):
+            raise argparse.ArgumentTypeError(f"must be finite and > 0 ({unit}), got {text!r}")
+        return x
+
+    return parse
+
+
+def _finite_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number (m), got {text!r}") from None
+    if x != x or x in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"must be finite (m), got {text!r}")
+    return x
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {n}")
+    return n
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {n}")
+    return n
+
+
+def _fraction(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number in (0, 1), got {text!r}") from None
+    if not 0.0 < x < 1.0:
+        raise argparse.ArgumentTypeError(f"must be a number in (0, 1), got {text!r}")
+    return x
+
+
+def _dpi(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer (dots per inch), got {text!r}") from None
+    if not 10 <= n <= 1200:
+        raise argparse.ArgumentTypeError(f"must be in [10, 1200] dots per inch, got {n}")
+    return n
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="vbijax", description="Differentiable vehicle–bridge interaction simulator.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    ver = sub.add_parser("verify", help="rerun the seed's quarter-car and half-car verification cases",
+                         description="Rerun the seed's two verification cases; write fig_8_4.png, fig_8_5.png "
+                                     "and verification.md (frequencies in Hz, DFT peaks in Hz and m/s²).")
+    ver.add_argument("--out", type=Path, default=Path("verify_out"), help="output directory (default: verify_out)")
+
+    sim = sub.add_parser(
+        "simulate", help="simulate a scenario file (TOML) and write a result file (NPZ)",
+        description="Simulate the crossing described by SCENARIO (TOML) and write every output array, the "
+                    "bridge response at the output points and the full scenario as metadata to OUT (.npz). "
+                    "Prints peak responses (SI units) on stdout.",
+        epilog=_EPILOG_SCENARIO)
+    sim.add_argument("scenario", type=Path, metavar="SCENARIO.toml", help="scenario file (TOML)")
+    sim.add_argument("-o", "--output", type=Path, metavar="OUT.npz",
+                     help="result file to write (.npz); required unless --check")
+    sim.add_argument("--csv", type=Path, metavar="OUT.csv",
+                     help="also write the time histories as CSV (t in s, forces N, displacements m, "
+                          "velocities m/s, accelerations m/s²); outputs.csv = true in the scenario writes "
+                          "OUT.csv next to OUT.npz")
+    sim.add_argument("--points", type=_finite_float, nargs="+", metavar="X",
+                     help="bridge positions (m from the left support) whose response is stored and reported; "
+                          "overrides outputs.points")
+    sim.add_argument("--check", action="store_true",
+                     help="validate the scenario and print what would run (steps, memory in MiB); simulate nothing")
+    sim.add_argument("-q", "--quiet", action="store_true", help="no progress messages on stderr")
+
+    swe = sub.add_parser(
+        "sweep", help="run a damage sweep file (TOML) into a resumable store (directory)",
+        description="Run the crossings of SWEEP (a scenario file with a [sweep] table: damage zone locations in m "
+                    "x severities as EI loss, speeds in m/s, road seeds) with vbijax.sweep into the store STORE "
+                    "(a directory; an interrupted sweep resumes where it stopped). Writes STORE/" + _SWEEP_JSON +
+                    " with each crossing's location, severity, speed and seed.",
+        epilog=_EPILOG_SCENARIO)
+    swe.add_argument("sweep", type=Path, metavar="SWEEP.toml", help="sweep file (TOML)")
+    swe.add_argument("-o", "--output", type=Path, metavar="STORE/",
+                     help="store directory to write (or to resume); required unless --check")
+    swe.add_argument("--chunk-size", type=_positive_int, metavar="N",
+                     help="crossings per vectorised call (memory grows with it); overrides sweep.chunk_size")
+    swe.add_argument("--check", action="store_true",
+                     help="validate the sweep and print what would run (crossings, steps, MiB per chunk); run nothing")
+    swe.add_argument("-q", "--quiet", action="store_true", help="no progress bar or messages on stderr")
+
+    ide = sub.add_parser(
+        "identify", help="identify the bridge's stiffness factors from measured vehicle accelerations",
+        description="Fit the EI factors of the scenario's beam (its healthy state; a damage in the scenario is kept "
+                    "as the truth to compare with) to the vehicle accelerations in DATA (CSV: a time column in s "
+                    "and one column per vehicle DOF, m/s² or rad/s², t = 0 when the first axle is at the left "
+                    "support; or an NPZ from inverse.Measurement.save_npz) with inverse.identify, and write the "
+                    "identified factors, their interval and the zones to RESULT (.npz).",
+        epilog=_EPILOG_SCENARIO)
+    ide.add_argument("data", type=Path, metavar="DATA.csv", help="measured accelerations (.csv or .npz)")
+    ide.add_argument("--scenario", type=Path, required=True, metavar="SCENARIO.toml",
+                     help="scenario file: beam, vehicle, speed (m/s), road, dt, integrator, contact of the model")
+    ide.add_argument("-o", "--output", type=Path, required=True, metavar="RESULT.npz",
+                     help="identification file to write (.npz)")
+    ide.add_argument("--speed", type=_positive_float("m/s"), metavar="M/S",
+                     help="speed of the measured crossing in m/s (default: the scenario's speed)")
+    ide.add_argument("--time-column", default="time", metavar="NAME",
+                     help="CSV header of the time column, in s (default: time)")
+    ide.add_argument("--channels", nargs="+", metavar="NAME",
+                     help="CSV columns to fit; they are vehicle DOF names (default: every column but the time)")
+    ide.add_argument("--dt", type=_positive_float("s"), metavar="S",
+                     help="model time step in s; the record is resampled to it, coarser only (default: the "
+                          "record's step)")
+    ide.add_argument("--n-modes", type=_positive_int, metavar="N",
+                     help="bridge modes in the model (default: the scenario's n_modes, else 12)")
+    ide.add_argument("--misfit", choices=("time", "frequency"), default="time",
+                     help="compare time histories or amplitude spectra (default: time)")
+    ide.add_argument("--band", type=_positive_float("Hz"), nargs=2, metavar=("LOW", "HIGH"),
+                     help="frequency band in Hz of the spectral misfit (with --misfit frequency)")
+    ide.add_argument("--optimizer", choices=("lbfgs", "adam"), default="lbfgs", help="(default: lbfgs)")
+    ide.add_argument("--max-iter", type=_positive_int, metavar="N", help="iterations per start (default: the "
+                                                                         "optimizer's)")
+    ide.add_argument("--n-starts", type=_positive_int, default=3, metavar="N",
+                     help="starts run in parallel (default: 3)")
+    ide.add_argument("--threshold", type=_fraction, default=0.05, metavar="LOSS",
+                     help="EI loss (0 to 1) above which elements form a damage zone (default: 0.05)")
+    ide.add_argument("--level", type=_fraction, default=0.9, metavar="P",
+                     help="probability (0 to 1) of the Laplace interval (default: 0.9)")
+    ide.add_argument("--no-uncertainty", action="store_true", help="skip the interval (faster)")
+    ide.add_argument("--estimate-vehicle", nargs="+", metavar="FIELD",
+                     help="vehicle fields estimated jointly (prior +-10 %%), e.g. body_mass")
+    ide.add_argument("-q", "--quiet", action="store_true", help="no progress bar or messages on stderr")
+
+    plo = sub.add_parser(
+        "plot", help="draw a figure of a result file (NPZ) or a sweep store into an image",
+        description="Draw a figure of the result file RESULT (.npz written by 'vbijax simulate'). Kinds: "
+                    "summary (bridge and vehicle accelerations, spectrum with peaks, contact forces), "
+                    "histories (bridge deflection mm and acceleration m/s², vehicle accelerations vs time s), "
+                    "spectra (|X|/N vs Hz, peaks marked, bridge frequencies dotted), contact (tyre forces kN, "
+                    "lift-off shaded), road (elevation mm vs x m). Given a sweep store (directory written by "
+                    "'vbijax sweep'), draws the sweep summary: response change (%) and spectral peak shift (Hz) "
+                    "against damage location (m) and severity (EI loss %). Given an identification file "
+                    "(from 'vbijax identify'), draws the identified EI factors along the span (m) with their "
+                    "interval and the true ones when known.")
+    plo.add_argument("result", type=Path, metavar="RESULT.npz|STORE/",
+                     help="result file from 'vbijax simulate' or 'vbijax identify', or a store from 'vbijax sweep'")
+    plo.add_argument("-o", "--output", type=Path, required=True, metavar="FIG.png",
+                     help="image to write; the format follows the suffix (.png, .pdf, .svg, ...)")
+    plo.add_argument("--kind", choices=("summary", "histories", "spectra", "contact", "road"), default="summary",
+                     help="which figure (default: summary)")
+    plo.add_argument("--points", type=_finite_float, nargs="+", metavar="X",
+                     help="bridge positions in m (default: the result file's output points)")
+    plo.add_argument("--f-max", type=_positive_float("Hz"), metavar="HZ",
+                     help="upper frequency of spectra in Hz (default: max(25 Hz, 5 x bridge f1), at most Nyquist)")
+    plo.add_argument("--dpi", type=_dpi, default=120, help="resolution in dots per inch (default: 120)")
+    plo.add_argument("--channel", default="vehicle_acceleration", metavar="NAME",
+                     help="sweep summary: the output channel compared (default: vehicle_acceleration, m/s²)")
+    plo.add_argument("--dof", type=_nonnegative_int, default=0, metavar="I",
+                     help="sweep summary: index of the vehicle DOF or axle within the channel (default: 0)")
+    plo.add_argument("--f-band", type=_positive_float("Hz"), nargs=2, metavar=("LOW", "HIGH"),
+                     help="sweep summary: frequency band (Hz) of the spectral peak followed (default: 0.7 to 1.3 "
+                          "x the healthy bridge's first frequency, where drive-by looks for it)")
+    return p
+
+
+def _progress(args, message: str) -> None:
+    if not getattr(args, "quiet", False):
+        print(message, file=sys.stderr)
+
+
+def _output_path(path: Path | None, suffix: str, option: str) -> Path:
+    if path is None:
+        raise _UserError(f"{option}: required (the {suffix} file to write)")
+    if path.suffix.lower() != suffix:
+        raise _UserError(f"{option}: the file name must end in {suffix}, got {path}")
+    if path.is_dir():
+        raise _UserError(f"{option}: {path} is a directory")
+    return path
+
+
+def _simulate(args) -> None:
+    import numpy as np
+
+    from ._io import export_csv, save_result
+    from ._scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.points is not None:
+        L = float(scenario.config["beam"]["length"])
+        bad = [x for x in args.points if not 0.0 <= x <= L]
+        if bad:
+            raise _UserError(f"--points: must lie in [0, {L:g}] m (the bridge), got {bad[0]:g}")
+    points = tuple(args.points) if args.points is not None else scenario.points
+    if args.check:
+        print(f"{args.scenario}: valid")
+        print(scenario.describe())
+        return
+    out = _output_path(args.output, ".npz", "-o/--output")
+    csv = args.csv
+    if csv is not None:
+        _output_path(csv, ".csv", "--csv")
+    elif scenario.config["outputs"]["csv"]:
+        csv = out.with_suffix(".csv")
+    _progress(args, f"simulating {scenario.n_steps} steps of {scenario.dt:g} s ...")
+    result = scenario.run()
+    if not bool(result.finite):
+        raise _UserError("the simulation diverged (non-finite response); nothing written. Reduce dt, or check the "
+                         "integrator (a Newmark scheme with 2*beta < gamma is only conditionally stable) and the "
+                         "vehicle parameters")
+    save_result(out, result, scenario, points=points)
+    written = [str(out)]
+    if csv is not None:
+        export_csv(csv, result, points)
+        written.append(str(csv))
+    acc_b = np.asarray(result.bridge_acceleration(np.asarray(points)))
+    disp_b = np.asarray(result.bridge_displacement(np.asarray(points)))
+    for k, x in enumerate(points):
+        print(f"bridge x = {x:g} m: max |acceleration| {np.abs(acc_b[:, k]).max():.4g} m/s^2, "
+              f"min deflection {disp_b[:, k].min():.4g} m")
+    acc_v = np.asarray(result.vehicle_acceleration)
+    for i, name in enumerate(result.dof_names):
+        unit = "rad/s^2" if name == "pitch" else "m/s^2"
+        print(f"vehicle {name}: max |acceleration| {np.abs(acc_v[:, i]).max():.4g} {unit}")
+    p = np.asarray(result.contact_force)
+    lift = np.asarray(result.lift_off)
+    print(f"contact force: min {p.min():.4g} N, max {p.max():.4g} N; lift-off in {int(lift.any(axis=1).sum())} of "
+          f"{lift.shape[0]} steps")
+    _progress(args, f"wrote {', '.join(written)}")
+
+
+def _sweep(args) -> None:
+    import json
+    import time
+
+    import numpy as np
+
+    from ._io import _atomic_write, _versions
+    from ._scenario import load_sweep_file
+
+    plan = load_sweep_file(args.sweep)
+    if args.chunk_size is not None:
+        import dataclasses
+
+        plan = dataclasses.replace(plan, chunk_size=args.chunk_size)
+    if args.check:
+        print(f"{args.sweep}: valid")
+        print(plan.describe())
+        return
+    if args.output is None:
+        raise _UserError("-o/--output: required (the store directory to write)")
+    store = args.output
+    if store.exists() and not store.is_dir():
+        raise _UserError(f"-o/--output: {store} exists and is not a directory")
+    _progress(args, f"sweep of {plan.n_scenarios} crossings, {plan.n_steps} steps each, chunks of "
+                    f"{plan.chunk_size} ...")
+    start = time.perf_counter()
+    out = plan.run(store=store, progress=not args.quiet)
+    info = {"format": "vbijax.sweep-labels", "format_version": 1, "versions": _versions(),
+            "sweep_source": str(args.sweep), "scenario": plan.scenario.config, "sweep": plan.config,
+            "labels": plan.labels, "bridge_f1": plan.bridge_f1}
+    text = json.dumps(info, allow_nan=False, indent=1)
+    _atomic_write(store / _SWEEP_JSON, lambda fh: fh.write(text.encode("utf-8")))
+    print(f"{plan.n_scenarios} crossings in {time.perf_counter() - start:.1f} s; channels: "
+          + ", ".join(f"{k} {tuple(out[k].shape)}" for k in plan.outputs))
+    for k in plan.outputs:
+        # Samples after a crossing's own end are NaN by design; a NaN before it means a diverged run.
+        bad = [i for i in range(plan.n_scenarios) if not np.all(np.isfinite(out[k][i, : out["n_samples"][i]]))]
+        if bad:
+            raise _UserError(f"the sweep diverged in {len(bad)} crossings (first: {bad[0]}) of channel {k}; "
+                             f"reduce dt (the store {store} holds them)")
+    _progress(args, f"wrote {store}")
+
+
+def _identify(args) -> None:
+    import numpy as np
+
+    import inverse
+
+    from ._io import save_identification
+    from ._scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    src = f"{args.scenario}: "
+    if scenario.speed is None:
+        raise _UserError(f"{src}vehicle: identify takes one [vehicle] table, not [[vehicle]]")
+    if scenario.acceleration != 0.0:
+        raise _UserError(f"{src}acceleration: identify assumes a constant speed")
+    if scenario.approach_length != 0.0:
+        raise _UserError(f"{src}approach_length: identify assumes t = 0 when the first axle is at the left "
+                         "support; set it to 0")
+    out = _output_path(args.output, ".npz", "-o/--output")
+    if args.band is not None and args.misfit != "frequency":
+        raise _UserError("--band: only with --misfit frequency")
+    speed = args.speed if args.speed is not None else scenario.speed
+    suffix = args.data.suffix.lower()
+    if not args.data.is_file():
+        raise _UserError(f"{args.data}: no such file" if not args.data.exists() else f"{args.data}: not a file")
+    if suffix == ".npz":
+        if args.channels is not None or args.time_column != "time":
+            raise _UserError("--channels/--time-column: only for CSV data; an NPZ names its channels")
+        measurement = inverse.load_npz(args.data, speed)
+    else:
+        measurement = inverse.load_csv(args.data, speed, time_column=args.time_column, channels=args.channels,
+                                       vehicle=scenario.vehicle)
+    beam = scenario.beam
+    truth = np.asarray(beam.stiffness_factors, float)
+    healthy = beam.with_stiffness_factors(np.ones(beam.n_elements))
+    options = {
+        "dt": args.dt, "n_modes": args.n_modes or scenario.n_modes or 12, "misfit": args.misfit,
+        "band": list(args.band) if args.band else None, "optimizer": args.optimizer, "max_iter": args.max_iter,
+        "n_starts": args.n_starts, "threshold": args.threshold, "level": args.level,
+        "uncertainty": not args.no_uncertainty, "vehicle_estimate": args.estimate_vehicle, "speed": speed,
+    }
+    _progress(args, f"identifying {beam.n_elements} stiffness factors from {measurement.n_samples} samples of "
+                    f"{measurement.n_channels} channels ...")
+    ident = inverse.identify(
+        healthy, scenario.vehicle, [measurement], scenario.road, dt=args.dt, n_modes=options["n_modes"],
+        misfit=args.misfit, band=tuple(args.band) if args.band else None, optimizer=args.optimizer,
+        max_iter=args.max_iter, n_starts=args.n_starts, threshold=args.threshold, uncertainty=not args.no_uncertainty,
+        level=args.level, vehicle_estimate=tuple(args.estimate_vehicle) if args.estimate_vehicle else None,
+        integrator=scenario.integrator, contact=scenario.contact, progress=not args.quiet)
+    if not np.all(np.isfinite(ident.stiffness_factors)):
+        raise _UserError("the identification returned non-finite factors; nothing written. Check the data, dt and "
+                         "the scenario")
+    save_identification(out, ident, scenario, true_factors=None if np.allclose(truth, 1.0) else truth,
+                        data_file=args.data, options=options)
+    print(ident.summary())
+    _progress(args, f"wrote {out}")
+
+
+def _load_sweep_store(path: Path):
+    import json
+
+    from ._sweep import load_sweep
+
+    labels_path = path / _SWEEP_JSON
+    if not labels_path.is_file():
+        raise _UserError(f"{path}: not a store written by 'vbijax sweep' (no {_SWEEP_JSON})")
+    try:
+        info = json.loads(labels_path.read_text(encoding="utf-8"))
+        labels = info["labels"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise _UserError(f"{labels_path}: unreadable sweep labels ({exc})") from None
+    f1 = info.get("bridge_f1")
+    band = (0.7 * f1, 1.3 * f1) if isinstance(f1, (int, float)) and f1 > 0 else None
+    return load_sweep(path), labels, band
+
+
+def _plot(args) -> None:
+    import numpy as np
+
+    from . import _plot as plots
+    from ._io import load_points, load_result
+
+    fmt = args.output.suffix.lower().lstrip(".")
+    plots._plt()
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    supported = FigureCanvasBase.get_supported_filetypes()
+    if fmt not in supported:
+        raise _UserError(f"-o/--output: unknown image format {args.output.suffix or '(no suffix)'!r}; "
+                         f"use one of {', '.join('.' + s for s in sorted(supported))}")
+    if args.output.is_dir():
+        raise _UserError(f"-o/--output: {args.output} is a directory")
+    if args.result.is_dir():
+        sweep, labels, band = _load_sweep_store(args.result)
+        fig = plots.plot_sweep(sweep, labels, channel=args.channel, dof=args.dof,
+                               f_band=args.f_band if args.f_band is not None else band)
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(args.output, dpi=args.dpi)
+        print(f"wrote {args.output}", file=sys.stderr)
+        return
+    from ._io import ID_FORMAT, file_format, load_identification
+
+    if file_format(args.result) == ID_FORMAT:
+        import inverse
+
+        ident = load_identification(args.result)
+        fig = inverse.plot_identification(ident, ident.true_factors,
+                                          title=f"identified EI factors ({args.result.name})")
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(args.output, dpi=args.dpi)
+        print(f"wrote {args.output}", file=sys.stderr)
+        return
+    result = load_result(args.result)
+    points = args.points if args.points is not None else load_points(args.result)["points"].tolist()
+    L = float(np.asarray(result.length))
+    bad = [x for x in points if not 0.0 <= x <= L]
+    if bad:
+        raise _UserError(f"--points: must lie in [0, {L:g}] m (the bridge), got {bad[0]:g}")
+    if args.kind == "road":
+        fig = plots.plot_road(result)
+    elif args.kind == "contact":
+        fig = plots.plot_contact(result)
+    elif args.kind == "spectra":
+        fig = plots.plot_spectra(result, points, f_max=args.f_max)
+    else:
+        fig = plots.FIGURES[args.kind](result, points)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.output, dpi=args.dpi)
+    print(f"wrote {args.output}", file=sys.stderr)
 
 
 def main(argv=None) -> int:
@@ -36,10 +465,34 @@ def main(argv=None) -> int:
             print(text)
             print(f"wrote {args.out / 'fig_8_4.png'}, {args.out / 'fig_8_5.png'}, {args.out / 'verification.md'}",
                   file=sys.stderr)
+        elif args.command == "simulate":
+            _simulate(args)
+        elif args.command == "sweep":
+            _sweep(args)
+        elif args.command == "identify":
+            _identify(args)
+        elif args.command == "plot":
+            _plot(args)
         return 0
     except (_UserError, ValueError, OSError) as exc:
-        print(f"vbijax {args.command}: error: {exc}", file=sys.stderr)
+        # One line: the messages of vbijax errors are single lines; OSError's carries the path.
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"vbijax {args.command}: error: {text}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print(f"vbijax {args.command}: error: {_OUT_OF_MEMORY}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        hint = "; rerun the same command to resume the store" if args.command == "sweep" else ""
+        print(f"vbijax {args.command}: interrupted{hint}", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        # XLA's allocation failure is the user's problem size, not a bug: one line. Anything else is a bug
+        # and keeps its traceback.
+        if "RESOURCE_EXHAUSTED" in str(exc) and type(exc).__name__ in ("XlaRuntimeError", "JaxRuntimeError"):
+            print(f"vbijax {args.command}: error: {_OUT_OF_MEMORY}", file=sys.stderr)
+            return 2
+        raise
 
 
 if __name__ == "__main__":

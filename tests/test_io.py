@@ -1,0 +1,243 @@
+"""Result files: exact NPZ round trip with metadata, refusal of bad files, CSV export."""
+
+import dataclasses
+import json
+import os
+import zipfile
+from functools import lru_cache
+
+import jax
+import numpy as np
+import pytest
+from test_scenario import small
+
+import vbijax as vb
+from vbijax import _io
+
+
+@lru_cache(maxsize=1)
+def small_run():
+    """(scenario, result) of the shared small case (computed once per session)."""
+    scenario = vb.parse_scenario(small())
+    return scenario, scenario.run()
+
+
+def array_fields():
+    return [f.name for f in dataclasses.fields(vb.Result) if f.name not in ("n_elements", "dof_names")]
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    scenario, result = small_run()
+    path = tmp_path_factory.mktemp("io") / "run.npz"
+    assert vb.save_result(path, result, scenario, points=[6.25, 12.5]) == path
+    return path
+
+
+def test_round_trip_is_exact(saved):
+    _, result = small_run()
+    back = vb.load_result(saved)
+    assert isinstance(back, vb.Result)
+    for name in array_fields():
+        a, b = np.asarray(getattr(result, name)), getattr(back, name)
+        assert b.dtype == np.float64 and b.shape == a.shape, name
+        np.testing.assert_array_equal(b, a, err_msg=name)
+    assert back.n_elements == result.n_elements and back.dof_names == result.dof_names
+    # The methods work on the loaded arrays and give the same numbers.
+    np.testing.assert_array_equal(back.bridge_acceleration(12.5), result.bridge_acceleration(12.5))
+    np.testing.assert_array_equal(back.lift_off, result.lift_off)
+    assert bool(back.finite)
+
+
+def test_metadata_holds_scenario_versions_precision(saved):
+    scenario, _ = small_run()
+    meta = vb.load_metadata(saved)
+    assert meta["format"] == "vbijax.result" and meta["format_version"] == 1
+    assert meta["precision"] == "float64"
+    assert meta["versions"] == {"vbijax": vb.__version__, "jax": jax.__version__, "numpy": np.__version__}
+    assert meta["scenario"] == json.loads(json.dumps(scenario.config))
+    assert meta["scenario"]["vehicle"]["front_tyre_stiffness"] == 1972900.0
+    assert meta["dof_names"] == ["bounce", "pitch", "front_axle", "rear_axle"]
+    # The scenario in the metadata is complete: it rebuilds the same run.
+    again = vb.parse_scenario(meta["scenario"])
+    np.testing.assert_array_equal(again.road.elevation, scenario.road.elevation)
+
+
+def test_point_histories(saved):
+    _, result = small_run()
+    pts = vb.load_points(saved)
+    np.testing.assert_array_equal(pts["points"], [6.25, 12.5])
+    np.testing.assert_array_equal(pts["bridge_acceleration_at_points"],
+                                  result.bridge_acceleration(np.array([6.25, 12.5])))
+    np.testing.assert_allclose(pts["bridge_displacement_at_points"][:, 1], result.bridge_displacement(12.5),
+                               rtol=1e-12, atol=1e-18)
+
+
+def test_loading_never_unpickles(tmp_path, saved):
+    marker = tmp_path / "UNPICKLED"
+
+    class Trap:
+        def __reduce__(self):
+            return (marker.touch, ())
+
+    with np.load(saved) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["contact_force"] = np.array([Trap()], dtype=object)
+    evil = tmp_path / "evil.npz"
+    np.savez(evil, **arrays)
+    with pytest.raises(vb.ResultFileError, match="evil.npz: contact_force: refused"):
+        vb.load_result(evil)
+    assert not marker.exists()
+
+
+def _rewrite(src, dst, **changes):
+    """Copy of the NPZ ``src`` with entries replaced (None drops one)."""
+    with np.load(src) as z:
+        arrays = {k: z[k] for k in z.files}
+    for k, v in changes.items():
+        if v is None:
+            arrays.pop(k)
+        else:
+            arrays[k] = v
+    np.savez(dst, **arrays)
+    return dst
+
+
+def _meta(saved, **changes):
+    meta = vb.load_metadata(saved)
+    meta.update(changes)
+    return np.array(json.dumps(meta))
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(contact_force=None), "contact_force: missing array"),
+    (dict(t=np.arange(3, dtype=np.float32)), "t: must be float64 (the file's precision), got float32"),
+    (dict(modal_acceleration=np.zeros((5, 2))), "modal_acceleration: expected shape"),
+    (dict(metadata=None), "not a vbijax result file (no 'metadata' entry)"),
+    (dict(metadata=np.array("{not json")), "metadata: not a JSON object"),
+    (dict(metadata=np.arange(3.0)), "metadata: not a JSON object"),
+])
+def test_bad_files_are_refused(tmp_path, saved, change, message):
+    path = _rewrite(saved, tmp_path / "bad.npz", **change)
+    with pytest.raises(vb.ResultFileError) as info:
+        vb.load_result(path)
+    assert str(info.value).startswith(f"{path}: ") and message in str(info.value)
+
+
+def test_nan_result_is_not_returned_as_valid(tmp_path, saved):
+    with np.load(saved) as z:
+        acc = z["vehicle_acceleration"].copy()
+    acc[7, 1] = np.nan
+    path = _rewrite(saved, tmp_path / "nan.npz", vehicle_acceleration=acc)
+    with pytest.raises(vb.ResultFileError, match="vehicle_acceleration: holds non-finite values"):
+        vb.load_result(path)
+
+
+@pytest.mark.parametrize("meta, message", [
+    (dict(format="something"), "metadata.format: expected 'vbijax.result', got 'something'"),
+    (dict(format_version=2), "metadata.format_version: this vbijax reads 1 to 1, got 2"),
+    (dict(n_elements="4"), "metadata.n_elements: must be an integer >= 1, got '4'"),
+    (dict(n_elements=5), "mode_shapes: expected shape (12, 8)"),
+    (dict(dof_names=["a"]), "vehicle_displacement: expected shape"),
+])
+def test_bad_metadata_is_refused(tmp_path, saved, meta, message):
+    path = _rewrite(saved, tmp_path / "bad.npz", metadata=_meta(saved, **meta))
+    with pytest.raises(vb.ResultFileError, match=f"^{tmp_path / 'bad.npz'}: "):
+        vb.load_result(path)
+    with pytest.raises(vb.ResultFileError) as info:
+        vb.load_result(path)
+    assert message in str(info.value)
+
+
+def test_not_a_result_file(tmp_path, saved):
+    with pytest.raises(vb.ResultFileError, match="none.npz: no such file"):
+        vb.load_result(tmp_path / "none.npz")
+    with pytest.raises(vb.ResultFileError, match="is a directory"):
+        vb.load_result(tmp_path)
+    text = tmp_path / "text.npz"
+    text.write_text("t,x\n0,1\n")
+    with pytest.raises(vb.ResultFileError, match="text.npz: not a vbijax result file .not an NPZ archive."):
+        vb.load_result(text)
+    npy = tmp_path / "one.npz"
+    with open(npy, "wb") as fh:
+        np.save(fh, np.zeros(3))
+    with pytest.raises(vb.ResultFileError, match="not an NPZ archive"):
+        vb.load_result(npy)
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(saved.read_bytes()[:5000])
+    with pytest.raises(vb.ResultFileError, match="cut.npz: "):
+        vb.load_result(cut)
+    plain = tmp_path / "plain.npz"
+    np.savez(plain, x=np.zeros(3))
+    with pytest.raises(vb.ResultFileError, match="no 'metadata' entry"):
+        vb.load_result(plain)
+
+
+def test_save_checks_its_arguments(tmp_path):
+    scenario, result = small_run()
+    with pytest.raises(ValueError, match="must end in .npz"):
+        vb.save_result(tmp_path / "run.dat", result)
+    with pytest.raises(ValueError, match="result: must be a vb.Result, got dict"):
+        vb.save_result(tmp_path / "run.npz", {"t": 1})
+    with pytest.raises(ValueError, match=r"points: must be bridge positions in \[0, 25\] m"):
+        vb.save_result(tmp_path / "run.npz", result, points=[30.0])
+    with pytest.raises(ValueError, match="metadata: must be JSON-serialisable"):
+        vb.save_result(tmp_path / "run.npz", result, metadata={"x": float("nan")})
+    # A failed save leaves nothing behind, not even its temporary file.
+    assert list(tmp_path.iterdir()) == []
+    path = vb.save_result(tmp_path / "sub" / "run.npz", result, metadata={"operator": "me"})
+    assert vb.load_metadata(path)["user"] == {"operator": "me"} and vb.load_metadata(path)["scenario"] is None
+    np.testing.assert_array_equal(vb.load_points(path)["points"], [12.5])  # midspan without a scenario
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+    assert zipfile.is_zipfile(path)
+
+
+def test_csv_export(tmp_path):
+    _, result = small_run()
+    path = vb.export_csv(tmp_path / "run.csv", result, points=[12.5])
+    header = path.read_text().splitlines()[0].split(",")
+    assert header[:6] == ["t [s]", "axle1_position [m]", "axle1_contact_force [N]", "axle1_contact_displacement [m]",
+                          "axle1_road_elevation [m]", "axle1_lift_off [0/1]"]
+    assert "pitch_acceleration [rad/s^2]" in header and "bounce_velocity [m/s]" in header
+    assert header[-1] == "bridge_acceleration@12.5m [m/s^2]"
+    table = np.loadtxt(path, delimiter=",", skiprows=1)
+    n_t = result.t.shape[0]
+    assert table.shape == (n_t, len(header))
+    col = {name: table[:, i] for i, name in enumerate(header)}
+    # 17 significant digits: the numbers read back exactly.
+    np.testing.assert_array_equal(col["t [s]"], result.t)
+    np.testing.assert_array_equal(col["axle2_contact_force [N]"], result.contact_force[:, 1])
+    np.testing.assert_array_equal(col["pitch_acceleration [rad/s^2]"], result.vehicle_acceleration[:, 1])
+    np.testing.assert_array_equal(col["bridge_acceleration@12.5m [m/s^2]"], result.bridge_acceleration(12.5))
+    np.testing.assert_array_equal(col["axle1_lift_off [0/1]"], np.asarray(result.lift_off)[:, 0])
+    with pytest.raises(ValueError, match="must end in .csv"):
+        vb.export_csv(tmp_path / "run.txt", result)
+
+
+def test_csv_names_repeated_dofs_apart():
+    _, result = small_run()
+    twice = dataclasses.replace(result, dof_names=("body", "body", "pitch", "axle"))
+    cols, _ = _io.csv_columns(twice, [12.5])
+    assert "body1_displacement [m]" in cols and "body2_displacement [m]" in cols
+    assert "axle_velocity [m/s]" in cols
+    assert len(cols) == len(set(cols))
+
+
+def test_float32_runs_round_trip(tmp_path):
+    scenario = vb.parse_scenario(small(precision="float32"))
+    result = scenario.run()
+    assert result.vehicle_acceleration.dtype == np.float32
+    path = vb.save_result(tmp_path / "f32.npz", result, scenario)
+    assert vb.load_metadata(path)["precision"] == "float32"
+    back = vb.load_result(path)
+    for name in array_fields():
+        assert getattr(back, name).dtype == np.float32, name
+        np.testing.assert_array_equal(getattr(back, name), getattr(result, name))
+    # A float64 array in a float32 file is refused like any other mismatch.
+    bad = _rewrite(path, tmp_path / "mixed.npz", t=np.asarray(result.t, np.float64))
+    with pytest.raises(vb.ResultFileError, match="t: must be float32 .the file's precision., got float64"):
+        vb.load_result(bad)
+    with pytest.raises(vb.ScenarioError, match="precision: unknown value 'float16'; did you mean 'float64'"):
+        vb.parse_scenario(small(precision="float16"))

@@ -1,0 +1,456 @@
+"""Result files: every output array of a run in an NPZ, with JSON metadata; CSV export.
+
+An NPZ written by :func:`save_result` holds each array field of
+:class:`~vbijax.Result` under its own name (float64, bit for bit), the
+bridge response at the output points (``points`` (n_p,) m and
+``bridge_displacement_at_points`` / ``_velocity_`` / ``_acceleration_``
+(n_t, n_p)), and ``metadata``: a JSON text with the format tag, the full
+normalised scenario (when there is one), the vbijax, JAX and NumPy versions
+and the precision (``float64``, or ``float32`` for a run with
+``dtype=float32``: every array then has that dtype). :func:`load_result` reads it back exactly, with
+``np.load(..., allow_pickle=False)``: a file holding Python objects is
+refused, never unpickled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = "vbijax.result"
+FORMAT_VERSION = 1
+#: Result fields that are not arrays (kept in the metadata).
+_STATIC = ("n_elements", "dof_names")
+POINT_ARRAYS = ("points", "bridge_displacement_at_points", "bridge_velocity_at_points",
+                "bridge_acceleration_at_points")
+
+
+class ResultFileError(ValueError):
+    """A result file that cannot be read back: the message names the file and the problem."""
+
+
+def _array_fields() -> tuple[str, ...]:
+    from ._simulate import Result
+
+    return tuple(f.name for f in dataclasses.fields(Result) if f.name not in _STATIC)
+
+
+def _versions() -> dict:
+    import jax
+
+    from . import __version__
+
+    return {"vbijax": __version__, "jax": jax.__version__, "numpy": np.__version__}
+
+
+def _check_output_path(path: Path, suffix: str) -> Path:
+    path = Path(path)
+    if path.suffix.lower() != suffix:
+        raise ValueError(f"{path}: the output file name must end in {suffix}")
+    if path.is_dir():
+        raise ValueError(f"{path}: is a directory")
+    return path
+
+
+def _atomic_write(path: Path, write) -> None:
+    """Write through a temporary file in the same folder, then rename: a failed write leaves no partial file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+        # mkstemp creates the file private (0600); give it the permissions of a plain open().
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _points(result, scenario, points) -> np.ndarray:
+    if points is None:
+        points = scenario.points if scenario is not None else [0.5 * float(np.asarray(result.length))]
+    pts = np.atleast_1d(np.asarray(points, dtype=float))
+    L = float(np.asarray(result.length))
+    if pts.ndim != 1 or pts.size == 0 or not np.all(np.isfinite(pts)) or np.any(pts < 0) or np.any(pts > L):
+        raise ValueError(f"points: must be bridge positions in [0, {L:g}] m, got {np.asarray(points).tolist()!r}")
+    return pts
+
+
+def save_result(path, result, scenario=None, *, points=None, metadata: dict | None = None) -> Path:
+    """Write ``result`` (a :class:`~vbijax.Result`) to ``path`` (``.npz``).
+
+    ``scenario``: the :class:`~vbijax.Scenario` it came from (stored in full
+    in the metadata; its output points are used). ``points``: bridge
+    positions (m) whose displacement, velocity and acceleration histories are
+    stored as well (default: the scenario's, else midspan). ``metadata``:
+    extra JSON-serialisable entries under ``"user"``. Returns the path.
+    """
+    from ._simulate import Result
+
+    if not isinstance(result, Result):
+        raise ValueError(f"result: must be a vb.Result, got {type(result).__name__}")
+    path = _check_output_path(path, ".npz")
+    arrays = {name: np.asarray(getattr(result, name)) for name in _array_fields()}
+    dtypes = {str(a.dtype) for a in arrays.values()}
+    if dtypes not in ({"float64"}, {"float32"}):
+        raise ValueError(f"result: arrays must all be float64 or all float32, got {sorted(dtypes)}")
+    pts = _points(result, scenario, points)
+    arrays["points"] = pts
+    arrays["bridge_displacement_at_points"] = np.asarray(result.bridge_displacement(pts))
+    arrays["bridge_velocity_at_points"] = np.asarray(result.bridge_velocity(pts))
+    arrays["bridge_acceleration_at_points"] = np.asarray(result.bridge_acceleration(pts))
+    meta = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "versions": _versions(),
+        "precision": str(arrays["t"].dtype),
+        "n_elements": int(result.n_elements),
+        "dof_names": list(result.dof_names),
+        "arrays": sorted(arrays),
+        "scenario": None if scenario is None else scenario.config,
+        "scenario_source": None if scenario is None else scenario.source,
+        "inputs": {} if scenario is None else scenario.inputs,
+        "user": metadata or {},
+    }
+    try:
+        text = json.dumps(meta, allow_nan=False, ensure_ascii=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"metadata: must be JSON-serialisable without NaN/inf ({exc})") from None
+    # A 0-d unicode array: stored as plain bytes and read back without pickle.
+    _atomic_write(path, lambda fh: np.savez(fh, metadata=np.array(text), **arrays))
+    return path
+
+
+def _open(path, formats=(FORMAT,)) -> tuple[Path, dict, zipfile.ZipFile]:
+    path = Path(path)
+    if not path.exists():
+        raise ResultFileError(f"{path}: no such file")
+    if path.is_dir():
+        raise ResultFileError(f"{path}: is a directory, not a result file")
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+    except OSError as exc:
+        raise ResultFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    # Anything but a zip archive is refused before np.load sees it (np.load would try pickle on it).
+    if magic != b"PK\x03\x04":
+        raise ResultFileError(f"{path}: not a vbijax result file (not an NPZ archive)")
+    try:
+        npz = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ResultFileError(f"{path}: not a vbijax result file (cannot read it as NPZ: {exc})") from None
+    try:
+        meta_arr = npz["metadata"]
+    except KeyError:
+        npz.close()
+        raise ResultFileError(f"{path}: not a vbijax result file (no 'metadata' entry)") from None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        npz.close()
+        raise ResultFileError(f"{path}: metadata: unreadable ({exc})") from None
+    try:
+        if meta_arr.dtype.kind != "U" or meta_arr.ndim != 0:
+            raise ValueError("not a text entry")
+        meta = json.loads(str(meta_arr))
+        if not isinstance(meta, dict):
+            raise ValueError("not a JSON object")
+    except ValueError as exc:
+        npz.close()
+        raise ResultFileError(f"{path}: metadata: not a JSON object ({exc})") from None
+    if meta.get("format") not in formats:
+        npz.close()
+        want = " or ".join(repr(f) for f in formats)
+        raise ResultFileError(f"{path}: metadata.format: expected {want}, got {meta.get('format')!r}")
+    version = meta.get("format_version")
+    if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version <= FORMAT_VERSION:
+        npz.close()
+        raise ResultFileError(f"{path}: metadata.format_version: this vbijax reads 1 to {FORMAT_VERSION}, "
+                              f"got {version!r}")
+    return path, meta, npz
+
+
+def load_metadata(path) -> dict:
+    """The JSON metadata of a result file: scenario, versions, precision, ..."""
+    _, meta, npz = _open(path)
+    npz.close()
+    return meta
+
+
+def _read(path, npz, name, dtype=np.float64) -> np.ndarray:
+    if name not in npz.files:
+        raise ResultFileError(f"{path}: {name}: missing array")
+    try:
+        a = npz[name]
+    except ValueError as exc:  # object arrays need pickle, which stays off
+        raise ResultFileError(f"{path}: {name}: refused ({exc})") from None
+    except (OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise ResultFileError(f"{path}: {name}: unreadable ({exc})") from None
+    if a.dtype != dtype:
+        raise ResultFileError(f"{path}: {name}: must be {np.dtype(dtype)} (the file's precision), got {a.dtype}")
+    if not np.all(np.isfinite(a)):
+        raise ResultFileError(f"{path}: {name}: holds non-finite values (NaN or inf); the run diverged")
+    return a
+
+
+def _shapes(meta, arrays) -> dict:
+    """Expected shape of every array, from the sizes the file itself declares."""
+    n_t = arrays["t"].shape[0] if arrays["t"].ndim == 1 else -1
+    n_a = arrays["static_load"].shape[0] if arrays["static_load"].ndim == 1 else -1
+    n_m = arrays["modal_stiffness"].shape[0] if arrays["modal_stiffness"].ndim == 1 else -1
+    n_v = len(meta["dof_names"])
+    n_dof = 2 * (meta["n_elements"] + 1)
+    shapes = {"t": (n_t,), "length": (), "static_load": (n_a,), "modal_stiffness": (n_m,),
+              "mode_shapes": (n_dof, n_m), "contact_residual": (n_t,)}
+    for name in ("axle_position", "contact_force", "contact_displacement", "road_elevation"):
+        shapes[name] = (n_t, n_a)
+    for name in ("vehicle_displacement", "vehicle_velocity", "vehicle_acceleration"):
+        shapes[name] = (n_t, n_v)
+    for name in ("modal_displacement", "modal_velocity", "modal_acceleration"):
+        shapes[name] = (n_t, n_m)
+    return shapes
+
+
+def load_result(path):
+    """Read a result file written by :func:`save_result`: the :class:`~vbijax.Result`, exactly.
+
+    The arrays come back as NumPy float64 arrays, bit for bit those saved;
+    the result's methods (``bridge_acceleration(x)``, ``lift_off``, ...) work
+    on them. Raises :class:`ResultFileError` (a ``ValueError``) naming the
+    file and the problem: not an NPZ, pickled objects, a missing or
+    mis-shaped array, non-finite values, an unknown format version.
+    """
+    from ._simulate import Result
+
+    path, meta, npz = _open(path)
+    with npz:
+        n_el, names = meta.get("n_elements"), meta.get("dof_names")
+        if not isinstance(n_el, int) or isinstance(n_el, bool) or n_el < 1:
+            raise ResultFileError(f"{path}: metadata.n_elements: must be an integer >= 1, got {n_el!r}")
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise ResultFileError(f"{path}: metadata.dof_names: must be a list of strings, got {names!r}")
+        precision = meta.get("precision")
+        if precision not in ("float64", "float32"):
+            raise ResultFileError(f"{path}: metadata.precision: must be 'float64' or 'float32', got {precision!r}")
+        arrays = {name: _read(path, npz, name, np.dtype(precision)) for name in _array_fields()}
+    for name, shape in _shapes(meta, arrays).items():
+        if arrays[name].shape != shape or -1 in shape:
+            raise ResultFileError(f"{path}: {name}: expected shape {shape} from the other arrays and the "
+                                  f"metadata, got {arrays[name].shape}")
+    if arrays["t"].size < 2 or not np.all(np.diff(arrays["t"]) > 0):
+        raise ResultFileError(f"{path}: t: must hold at least 2 increasing times")
+    if not arrays["length"] > 0:
+        raise ResultFileError(f"{path}: length: must be > 0, got {float(arrays['length']):g}")
+    return Result(**arrays, n_elements=n_el, dof_names=tuple(names))
+
+
+def load_points(path) -> dict:
+    """The bridge histories at the output points of a result file: ``points`` (n_p,) m and
+    ``bridge_{displacement,velocity,acceleration}_at_points`` (n_t, n_p)."""
+    path, meta, npz = _open(path)
+    with npz:
+        points = _read(path, npz, "points")
+        return {"points": points, **{name: _read(path, npz, name, np.dtype(meta.get("precision", "float64")))
+                                     for name in POINT_ARRAYS[1:]}}
+
+
+def _unit(dof: str, kind: int) -> str:
+    """SI unit of a vehicle DOF's displacement/velocity/acceleration (kind 0/1/2)."""
+    base = "rad" if dof == "pitch" else "m" if dof in ("body", "axle", "bounce", "front_axle", "rear_axle") \
+        else "m or rad"
+    return base + ("", "/s", "/s^2")[kind]
+
+
+def csv_columns(result, points) -> tuple[list[str], np.ndarray]:
+    """Header names (with units) and the (n_t, n_columns) table that :func:`export_csv` writes."""
+    pts = np.atleast_1d(np.asarray(points, float))
+    cols, data = ["t [s]"], [np.asarray(result.t)]
+    n_a = np.asarray(result.contact_force).shape[1]
+    lift = np.asarray(result.lift_off)
+    for j in range(n_a):
+        a = f"axle{j + 1}"
+        for label, arr in ((f"{a}_position [m]", result.axle_position),
+                           (f"{a}_contact_force [N]", result.contact_force),
+                           (f"{a}_contact_displacement [m]", result.contact_displacement),
+                           (f"{a}_road_elevation [m]", result.road_elevation)):
+            cols.append(label)
+            data.append(np.asarray(arr)[:, j])
+        cols.append(f"{a}_lift_off [0/1]")
+        data.append(lift[:, j].astype(float))
+    names = list(result.dof_names)
+    for i, name in enumerate(names):
+        label = name if names.count(name) == 1 else f"{name}{i + 1}"
+        for kind, (what, arr) in enumerate((("displacement", result.vehicle_displacement),
+                                            ("velocity", result.vehicle_velocity),
+                                            ("acceleration", result.vehicle_acceleration))):
+            cols.append(f"{label}_{what} [{_unit(name, kind)}]")
+            data.append(np.asarray(arr)[:, i])
+    for what, fn, unit in (("displacement", result.bridge_displacement, "m"),
+                           ("velocity", result.bridge_velocity, "m/s"),
+                           ("acceleration", result.bridge_acceleration, "m/s^2")):
+        values = np.asarray(fn(pts))
+        for k, x in enumerate(pts):
+            cols.append(f"bridge_{what}@{x:g}m [{unit}]")
+            data.append(values[:, k])
+    return cols, np.column_stack(data)
+
+
+def export_csv(path, result, points=None) -> Path:
+    """Write the time histories of ``result`` as CSV for spreadsheets; returns the path.
+
+    One row per time step; columns: ``t [s]``; per axle position, contact
+    force, contact displacement, road elevation and a 0/1 lift-off flag; per
+    vehicle DOF displacement, velocity and acceleration; bridge displacement,
+    velocity and acceleration at ``points`` (m, default midspan). Numbers are
+    written with 17 significant digits, so they read back exactly.
+    """
+    path = _check_output_path(path, ".csv")
+    pts = _points(result, None, points)
+    cols, table = csv_columns(result, pts)
+
+    def write(fh):
+        fh.write((",".join(cols) + "\n").encode("ascii"))
+        np.savetxt(fh, table, delimiter=",", fmt="%.17g")
+
+    _atomic_write(path, write)
+    return path
+
+
+# --------------------------------------------------------------------------- identification files
+ID_FORMAT = "vbijax.identification"
+_ID_ARRAYS = ("stiffness_factors", "std", "lower", "upper")
+
+
+@dataclasses.dataclass(frozen=True)
+class IdentificationFile:
+    """An identification read back from its file (what ``vbijax identify`` writes).
+
+    ``stiffness_factors`` (n_elements,) identified EI factors; ``std``,
+    ``lower``, ``upper`` (n_elements,) the interval of ``level`` (``None``
+    when run without uncertainty); ``true_factors`` (n_elements,) the
+    scenario's own damage when it had one (``None`` otherwise);
+    ``history`` (n_iter + 1,) objective per iteration; ``element_length`` m;
+    ``threshold`` the EI loss defining zones; ``metadata`` the rest
+    (objective, convergence, zones, scenario, data file, versions).
+    """
+
+    stiffness_factors: np.ndarray
+    std: np.ndarray | None
+    lower: np.ndarray | None
+    upper: np.ndarray | None
+    true_factors: np.ndarray | None
+    history: np.ndarray
+    level: float
+    threshold: float
+    element_length: float
+    metadata: dict
+
+    @property
+    def n_elements(self) -> int:
+        return int(self.stiffness_factors.size)
+
+    @property
+    def length(self) -> float:
+        return self.element_length * self.n_elements
+
+    @property
+    def element_centres(self) -> np.ndarray:
+        """(n_elements,) m."""
+        return (np.arange(self.n_elements) + 0.5) * self.element_length
+
+    @property
+    def zones(self) -> list:
+        """Damage zones ``[(start m, end m, loss)]`` as identified."""
+        return [tuple(z) for z in self.metadata["zones"]]
+
+
+def save_identification(path, identification, scenario=None, *, true_factors=None, data_file=None,
+                        options: dict | None = None) -> Path:
+    """Write an :class:`inverse.Identification` to ``path`` (``.npz``) with JSON metadata.
+
+    ``scenario``: the :class:`~vbijax.Scenario` of the model (stored in
+    full); ``true_factors`` (n_elements,): a known damage to compare with;
+    ``data_file``: the measurement file (its path and SHA-256 are stored);
+    ``options``: the identification settings (JSON). Returns the path.
+    """
+    import hashlib
+
+    path = _check_output_path(path, ".npz")
+    f = np.asarray(identification.stiffness_factors, dtype=np.float64)
+    n = f.size
+    arrays = {"stiffness_factors": f, "history": np.asarray(identification.history, dtype=np.float64),
+              "element_centres": (np.arange(n) + 0.5) * float(identification.element_length)}
+    for name in ("std", "lower", "upper"):
+        value = getattr(identification, name)
+        if value is not None:
+            arrays[name] = np.asarray(value, dtype=np.float64)
+    if true_factors is not None:
+        t = np.asarray(true_factors, dtype=np.float64)
+        if t.shape != (n,):
+            raise ValueError(f"true_factors: must have shape ({n},), got {t.shape}")
+        arrays["true_factors"] = t
+    data = None
+    if data_file is not None:
+        data = {"path": str(data_file), "sha256": hashlib.sha256(Path(data_file).read_bytes()).hexdigest()}
+    meta = {
+        "format": ID_FORMAT, "format_version": 1,
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "versions": _versions(), "precision": "float64", "level": float(identification.level),
+        "threshold": float(identification.threshold), "element_length": float(identification.element_length),
+        "objective": float(identification.objective), "converged": bool(identification.converged),
+        "n_iterations": int(identification.n_iterations), "elapsed": float(identification.elapsed),
+        "zones": [[float(a), float(b), float(c)] for a, b, c in identification.zones()],
+        "chi2_per_datum": [float(x) for x in identification.chi2_per_datum],
+        "vehicle_estimates": [{k: list(v) for k, v in est.items()} for est in identification.vehicle_estimates],
+        "scenario": None if scenario is None else scenario.config,
+        "scenario_source": None if scenario is None else scenario.source,
+        "data": data, "options": options or {}, "arrays": sorted(arrays),
+    }
+    try:
+        text = json.dumps(meta, allow_nan=False, ensure_ascii=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"metadata: must be JSON-serialisable without NaN/inf ({exc})") from None
+    _atomic_write(path, lambda fh: np.savez(fh, metadata=np.array(text), **arrays))
+    return path
+
+
+def file_format(path) -> str:
+    """The ``format`` tag of a vbijax NPZ file (``vbijax.result`` or ``vbijax.identification``)."""
+    path = Path(path)
+    _, meta, npz = _open(path, formats=(FORMAT, ID_FORMAT))
+    npz.close()
+    return meta["format"]
+
+
+def load_identification(path) -> IdentificationFile:
+    """Read a file written by :func:`save_identification` (no pickle; shapes and finiteness checked)."""
+    path, meta, npz = _open(path, formats=(ID_FORMAT,))
+    with npz:
+        f = _read(path, npz, "stiffness_factors")
+        n = f.size
+        arrays = {"stiffness_factors": f, "history": _read(path, npz, "history")}
+        for name in ("std", "lower", "upper", "true_factors"):
+            arrays[name] = _read(path, npz, name) if name in npz.files else None
+    for name in ("stiffness_factors", "std", "lower", "upper", "true_factors"):
+        a = arrays[name]
+        if a is not None and a.shape != (n,):
+            raise ResultFileError(f"{path}: {name}: expected shape ({n},), got {a.shape}")
+    if f.ndim != 1 or n < 1:
+        raise ResultFileError(f"{path}: stiffness_factors: must be a non-empty 1-D array, got shape {f.shape}")
+    for key in ("level", "threshold", "element_length"):
+        value = meta.get(key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise ResultFileError(f"{path}: metadata.{key}: must be a number > 0, got {value!r}")
+    if not isinstance(meta.get("zones"), list):
+        raise ResultFileError(f"{path}: metadata.zones: must be a list, got {meta.get('zones')!r}")
+    return IdentificationFile(**arrays, level=float(meta["level"]), threshold=float(meta["threshold"]),
+                              element_length=float(meta["element_length"]), metadata=meta)
