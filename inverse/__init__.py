@@ -1,1 +1,32 @@
-"""inverse — damage identification from measured vehicle accelerations, built on vbijax."""
+"""inverse — damage identification from measured vehicle accelerations, built on vbijax.
+
+Drive-by monitoring: vehicles cross the bridge, their accelerations are
+recorded, and the bending stiffness EI along the span is fitted by gradient
+descent through the differentiable simulator :func:`vbijax.simulate`.
+
+* :class:`Measurement`, :func:`load_csv`, :func:`load_npz` — one crossing's records;
+* :class:`DamageBasis`, :class:`Regularisation` — the damage field and its penalties;
+* :class:`VehicleEstimate`, :class:`RoadEstimate` — unknowns estimated jointly;
+* :class:`Misfit` — time- or frequency-domain comparison, noise-weighted;
+* :class:`Optimizer` — optax L-BFGS (zoom line search) or Adam, multi-start;
+* :func:`identify` → :class:`Identification` (factors, 90 % Laplace interval, zones);
+* :func:`laplace` / :class:`Posterior` — the Gauss–Newton posterior;
+* :func:`plot_identification` — identified vs true field with the band.
+"""
+
+from ._identify import crossing_time, identify
+from ._loss import Misfit, Problem, objective
+from ._measurement import Measurement, estimate_noise, load_csv, load_npz
+from ._optimise import Optimizer, minimise
+from ._parametrisation import DamageBasis, Regularisation
+from ._plot import plot_identification
+from ._result import Identification, find_zones
+from ._synthetic import synthetic_measurement
+from ._uncertainty import Posterior, laplace
+from ._unknowns import RoadEstimate, VehicleEstimate
+
+__all__ = [
+    "Measurement", "load_csv", "load_npz", "estimate_noise", "DamageBasis", "Regularisation", "VehicleEstimate",
+    "RoadEstimate", "Misfit", "Problem", "objective", "Optimizer", "minimise", "identify", "crossing_time",
+    "Identification", "find_zones", "synthetic_measurement", "Posterior", "laplace", "plot_identification",
+]

@@ -330,8 +330,27 @@ ID_FORMAT = "vbijax.identification"
 _ID_ARRAYS = ("stiffness_factors", "std", "lower", "upper")
 
 
+class ElementGrid:
+    """Geometry of per-element results on equal elements: needs ``stiffness_factors``
+    (n_elements,) and ``element_length`` (m); shared by identification results in memory
+    (:class:`inverse.Identification`) and read back from files."""
+
+    @property
+    def n_elements(self) -> int:
+        return int(self.stiffness_factors.size)
+
+    @property
+    def length(self) -> float:
+        return self.element_length * self.n_elements
+
+    @property
+    def element_centres(self) -> np.ndarray:
+        """(n_elements,) m."""
+        return (np.arange(self.n_elements) + 0.5) * self.element_length
+
+
 @dataclasses.dataclass(frozen=True)
-class IdentificationFile:
+class IdentificationFile(ElementGrid):
     """An identification read back from its file (what ``vbijax identify`` writes).
 
     ``stiffness_factors`` (n_elements,) identified EI factors; ``std``,
@@ -353,19 +372,6 @@ class IdentificationFile:
     threshold: float
     element_length: float
     metadata: dict
-
-    @property
-    def n_elements(self) -> int:
-        return int(self.stiffness_factors.size)
-
-    @property
-    def length(self) -> float:
-        return self.element_length * self.n_elements
-
-    @property
-    def element_centres(self) -> np.ndarray:
-        """(n_elements,) m."""
-        return (np.arange(self.n_elements) + 0.5) * self.element_length
 
     @property
     def zones(self) -> list:

@@ -1,0 +1,348 @@
+"""``identify``: fit the damage field (and nuisance unknowns) to measured passes.
+
+Steps: check the inputs eagerly; resample every record to the model step and
+cut it to the window that record and model both cover; weight each channel
+by its noise level; with vehicle or road unknowns, calibrate them first with
+the bridge held healthy; minimise ½χ² + penalties from several starts at once
+(:mod:`inverse._optimise`); take the best start; approximate the posterior
+there (:mod:`inverse._uncertainty`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import vbijax as vb
+
+from ._loss import Misfit, PassInfo, Problem, objective, pass_groups
+from ._measurement import Measurement
+from ._optimise import Optimizer, minimise
+from ._parametrisation import DamageBasis, Regularisation, _check_bounds
+from ._result import Identification
+from ._optimise import flatten
+from ._uncertainty import gauss_newton, inverse_sqrt, laplace
+
+#: Default damage prior: each element's loss ~ N(0, 0.5²) (weak: a 30 % loss is 0.6 σ), plus a
+#: total-variation term that favours piecewise-constant fields (a zone is a run of equal losses).
+#: On the seed half-car with one unknown per element it fits three noisy passes to χ² ≈ 1.05
+#: per datum, where ten quadratic B-splines leave χ² ≈ 7–26 (they cannot represent a 2.5 m zone).
+DEFAULT_REGULARISATION = Regularisation(l2=25.0, tv=20.0)
+
+
+def _nuisance_objective(problem_and_damage, params):
+    """The objective with the damage held at the given free variables (calibration stage)."""
+    problem, damage = problem_and_damage
+    return objective(problem, {**params, "damage": damage})
+
+
+def crossing_time(beam_length: float, vehicle, speed: float) -> float:
+    """Time (s) from the first axle at the left support to the last axle leaving the span."""
+    return (float(beam_length) + float(np.max(np.asarray(vehicle.offsets(), float)))) / float(speed)
+
+
+def _n_steps(duration: float, dt: float) -> int:
+    # As vbijax.simulate counts steps, so that record and model samples align.
+    return max(int(math.ceil(duration / dt - 1e-6)), 1)
+
+
+def _vehicles_per_pass(vehicle, n: int) -> list:
+    if isinstance(vehicle, Sequence) and not isinstance(vehicle, str):
+        items = list(vehicle)
+        if len(items) != n:
+            raise ValueError(f"vehicle: give one vehicle for all passes or one per measurement ({n}), "
+                             f"got {len(items)}")
+    else:
+        items = [vehicle] * n
+    for i, v in enumerate(items):
+        if not hasattr(v, "as_linear") or not hasattr(v, "offsets"):
+            raise ValueError(f"vehicle[{i}]: must be a vbijax vehicle (e.g. vb.HalfCar), got {type(v).__name__}")
+        if not tuple(getattr(v, "dof_names", ())):
+            raise ValueError(f"vehicle[{i}]: {type(v).__name__} has no degrees of freedom to measure")
+        if isinstance(v, vb.MovingVehicle):
+            raise ValueError(f"vehicle[{i}]: give the vehicle itself; the speed comes from the measurement")
+    return items
+
+
+def _distinct(items: list):
+    """Distinct vehicles by identity and each pass's index into them."""
+    uniq, index = [], []
+    for v in items:
+        for k, u in enumerate(uniq):
+            if u is v:
+                index.append(k)
+                break
+        else:
+            uniq.append(v)
+            index.append(len(uniq) - 1)
+    return uniq, index
+
+
+def _check_road_covers(road: vb.Profile, lo: float, hi: float) -> None:
+    x = np.asarray(road.x, float)
+    if x[0] > lo + 1e-9 or x[-1] < hi - 1e-9:
+        raise ValueError(f"road: the profile covers [{x[0]:g}, {x[-1]:g}] m but the axles travel over "
+                         f"[{lo:g}, {hi:g}] m during the crossing; extend it")
+
+
+def identify(
+    beam: vb.Beam,
+    vehicle,
+    measurements,
+    road=None,
+    *,
+    basis: DamageBasis | None = None,
+    bounds=None,
+    regularisation: Regularisation | None = None,
+    vehicle_estimate=None,
+    dt: float | None = None,
+    n_modes: int | None = 24,
+    misfit: Misfit | str = "time",
+    band=None,
+    optimizer: Optimizer | str = "lbfgs",
+    max_iter: int | None = None,
+    tol: float | None = None,
+    n_starts: int = 3,
+    threshold: float = 0.05,
+    uncertainty: bool = True,
+    level: float = 0.9,
+    integrator=None,
+    contact=None,
+    calibrate: bool = True,
+    progress: bool = True,
+) -> Identification:
+    """Identify the stiffness factors of ``beam`` from measured vehicle accelerations.
+
+    ``beam``: the healthy identification model (:class:`vbijax.Beam`).
+    ``vehicle``: the vehicle of every pass, or a sequence with one per
+    measurement (passes given the same object share estimated parameters).
+    ``measurements``: :class:`~inverse.Measurement` s (one per pass; several
+    speeds and/or vehicles). ``road``: ``None`` (smooth), a known
+    :class:`vbijax.Profile`, or :class:`~inverse.RoadEstimate` to estimate
+    the profile jointly. ``vehicle_estimate``: :class:`~inverse.VehicleEstimate`
+    or a tuple of field names to estimate jointly (prior ±10 %).
+
+    Damage parametrisation ``basis`` (default: one factor per element,
+    :meth:`DamageBasis.elements`) with factors in ``bounds`` = (f_min, 1)
+    (default (0.05, 1)); ``regularisation`` (default L2 towards healthy,
+    prior std 0.5 per element loss, and total variation 20, see
+    ``DEFAULT_REGULARISATION``). Model: ``dt`` (s, default the records' step; records
+    are resampled to it, coarser only), ``n_modes`` (default 24: a truncated
+    modal basis, several times faster than all modes; with 12 modes the
+    truncation error of the static deflection near the supports is fitted
+    by spurious losses of 20 % in the end elements, with 24 it stays near
+    the 5 % threshold; ``None`` = all modes), ``integrator``/``contact`` as in :func:`vbijax.simulate`. ``misfit``:
+    ``"time"``, ``"frequency"`` (with ``band`` (f_low, f_high) Hz) or a
+    :class:`~inverse.Misfit`. ``optimizer``: ``"lbfgs"``, ``"adam"`` or an
+    :class:`~inverse.Optimizer` (``max_iter``/``tol`` override its fields);
+    ``n_starts`` starts run in parallel (near-healthy, then single bumps
+    spread over the span). ``threshold``: EI loss defining zones.
+    ``uncertainty``: compute the Laplace intervals of ``level``.
+    ``calibrate``: with vehicle or road unknowns, first fit them alone with
+    the bridge held healthy, then everything jointly from there.
+
+    Returns an :class:`~inverse.Identification`.
+    """
+    t0 = time.perf_counter()
+    vb._validate.require_x64("identify")
+    if not isinstance(beam, vb.Beam):
+        raise ValueError(f"beam: must be a vb.Beam, got {type(beam).__name__}")
+    if not np.allclose(np.asarray(beam.stiffness_factors), 1.0):
+        raise ValueError("beam: the identification model must be the healthy beam (stiffness_factors all 1); "
+                         "the damage is what identify estimates")
+    if isinstance(measurements, Measurement):
+        measurements = [measurements]
+    if not isinstance(measurements, Sequence) or isinstance(measurements, str):
+        raise ValueError(f"measurements: must be a sequence of inverse.Measurement, got {type(measurements).__name__}")
+    measurements = list(measurements)
+    if not measurements:
+        raise ValueError("measurements: zero passes; give at least one inverse.Measurement")
+    for i, m in enumerate(measurements):
+        if not isinstance(m, Measurement):
+            raise ValueError(f"measurements[{i}]: must be an inverse.Measurement, got {type(m).__name__}")
+    items = _vehicles_per_pass(vehicle, len(measurements))
+    uniq, index = _distinct(items)
+
+    # ---------------------------------------------------------- model grid
+    if dt is None:
+        steps = sorted({m.dt for m in measurements})
+        if len(steps) > 1 and not math.isclose(steps[0], steps[-1], rel_tol=1e-9):
+            raise ValueError(f"dt: the measurements are sampled at different steps {steps} s; give the model dt "
+                             "(>= the coarsest) to resample them to")
+        dt = steps[-1]
+    dt = float(dt)
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt: must be a finite number > 0 (s), got {dt!r}")
+    if n_modes is not None:
+        vb._validate.check_int("n_modes", n_modes, 1)
+        if n_modes > beam.free_dofs.size:
+            raise ValueError(f"n_modes: must be <= {beam.free_dofs.size} (free DOFs of the beam), got {n_modes}")
+    L = float(beam.length)
+    max_offset = max(float(np.max(np.asarray(v.offsets(), float))) for v in uniq)
+
+    passes, records, sigmas, given = [], [], [], []
+    for i, (m, v) in enumerate(zip(measurements, items)):
+        where = f"measurements[{i}]"
+        cols = m.channel_indices(v.dof_names, where=where)
+        crossing = crossing_time(L, v, m.speed)
+        try:
+            rec = m.resample(dt)
+        except ValueError as err:
+            raise ValueError(f"{where}.{err}") from None
+        rec.check_covers(crossing, where=where)
+        steps = _n_steps(crossing, dt)
+        n = min(rec.n_samples, steps + 1)
+        passes.append(PassInfo(m.speed, index[i], cols, n, steps * dt))
+        records.append(np.asarray(rec.vehicle_acceleration[:n]))
+        sigmas.append(np.asarray(rec.noise_level(), float))
+        given.append(rec.noise_known)
+
+    # ------------------------------------------------------------ unknowns
+    if basis is None:
+        lo = 0.05 if bounds is None else _check_bounds(bounds)
+        basis = DamageBasis.elements(beam, bounds=(lo, 1.0))
+    else:
+        if not isinstance(basis, DamageBasis):
+            raise ValueError(f"basis: must be an inverse.DamageBasis, got {type(basis).__name__}")
+        if bounds is not None:
+            raise ValueError("bounds: give the bounds to the DamageBasis constructor when passing basis=")
+        if basis.n_elements != beam.n_elements:
+            raise ValueError(f"basis: built for {basis.n_elements} elements, the beam has {beam.n_elements}")
+    regularisation = DEFAULT_REGULARISATION if regularisation is None else regularisation
+    if not isinstance(regularisation, Regularisation):
+        raise ValueError(f"regularisation: must be an inverse.Regularisation, got {type(regularisation).__name__}")
+
+    from ._unknowns import RoadEstimate, VehicleEstimate
+
+    if vehicle_estimate is not None and not isinstance(vehicle_estimate, VehicleEstimate):
+        if isinstance(vehicle_estimate, str):
+            vehicle_estimate = (vehicle_estimate,)
+        vehicle_estimate = VehicleEstimate(tuple(vehicle_estimate))
+    nominal = None
+    if vehicle_estimate is not None:
+        nominal = np.stack([vehicle_estimate.nominal(v) for v in uniq])
+
+    road_estimate, stations, known_road = None, None, None
+    if isinstance(road, RoadEstimate):
+        road_estimate = road
+        stations = road.stations(L, max_offset)
+        if stations[0] > -max_offset + 1e-9 or stations[-1] < L + max_offset - 1e-9:
+            raise ValueError(f"road: RoadEstimate stations [{stations[0]:g}, {stations[-1]:g}] m do not cover the "
+                             f"crossing [{-max_offset:g}, {L + max_offset:g}] m")
+    elif isinstance(road, vb.Profile):
+        _check_road_covers(road, -max_offset, L + max_offset)
+        known_road = road
+    elif road is not None:
+        raise ValueError(f"road: must be None (smooth), a vb.Profile or an inverse.RoadEstimate, "
+                         f"got {type(road).__name__}")
+
+    if isinstance(misfit, str):
+        misfit = Misfit(misfit, band)
+    elif not isinstance(misfit, Misfit):
+        raise ValueError(f"misfit: must be 'time', 'frequency' or an inverse.Misfit, got {misfit!r}")
+    elif band is not None:
+        raise ValueError("band: give it inside the Misfit when passing misfit=Misfit(...)")
+    if misfit.domain == "time" and misfit.band is not None:
+        raise ValueError("band: only used with misfit='frequency'")
+    for info in passes:
+        if misfit.domain == "frequency":
+            misfit.bins(info.n, dt)  # raises if the band holds no bin
+
+    if isinstance(optimizer, str):
+        optimizer = Optimizer(optimizer)
+    if not isinstance(optimizer, Optimizer):
+        raise ValueError(f"optimizer: must be 'lbfgs', 'adam' or an inverse.Optimizer, got {optimizer!r}")
+    changes = {k: val for k, val in (("max_iter", max_iter), ("tol", tol)) if val is not None}
+    if changes:
+        optimizer = dataclasses.replace(optimizer, **changes)
+    n_starts = vb._validate.check_int("n_starts", n_starts, 1)
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"threshold: must lie in (0, 1) (an EI loss), got {threshold!r}")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level: must lie in (0, 1), got {level!r}")
+    integrator = vb.HHT() if integrator is None else integrator
+    contact = vb.LinearContact() if contact is None else contact
+
+    problem = Problem(
+        beam=beam, vehicles=tuple(uniq), road=known_road, records=tuple(records), sigmas=tuple(sigmas),
+        basis=basis, vehicle_nominal=nominal, road_stations=stations, passes=tuple(passes),
+        groups=pass_groups(passes, uniq), misfit=misfit,
+        regularisation=regularisation, vehicle_estimate=vehicle_estimate, road_estimate=road_estimate, dt=dt,
+        n_modes=n_modes, integrator=integrator, contact=contact,
+    )
+
+    # ------------------------------------------------------------ starts
+    nuisance = {}
+    if vehicle_estimate is not None:
+        nuisance["vehicle"] = jnp.zeros((len(uniq), len(vehicle_estimate.names)))
+    if road_estimate is not None:
+        nuisance["road"] = jnp.zeros(stations.size)
+    healthy = basis.initial(0.01)
+    if nuisance and calibrate:
+        # Stage 1: the vehicle and road unknowns alone, the bridge held healthy. Started
+        # jointly from the nominal vehicle, the damage field absorbs the vehicle error
+        # first (every element loses stiffness to mimic a softer suspension) and L-BFGS
+        # stalls in that local minimum; a calibrated vehicle leaves only the damage.
+        h_nat, slices, _, _ = gauss_newton(problem, problem.natural_from_free({"damage": healthy, **nuisance}))
+        n_damage = slices["damage"].stop  # "damage" sorts first among the keys
+        c = inverse_sqrt(h_nat[n_damage:, n_damage:])
+        stage = minimise(_nuisance_objective, (problem, healthy), {k: v[None] for k, v in nuisance.items()},
+                         optimizer, precondition=(nuisance, c), progress=progress, desc="calibrate")
+        nuisance = {k: v[0] for k, v in stage.params.items()}
+    bumps = [None] + [int(round((j - 0.5) * basis.n_basis / (n_starts - 1))) for j in range(1, n_starts)]
+    damage0 = jnp.stack([basis.initial(0.01, bump=b) for b in bumps])
+    params0 = {"damage": damage0, **{k: jnp.stack([v] * n_starts) for k, v in nuisance.items()}}
+    # Precondition with the Gauss–Newton Hessian at the near-healthy start,
+    # in the free variables (the natural → free map is diagonal).
+    x_ref = jax.tree_util.tree_map(lambda a: a[0], params0)
+    h_nat, _, _, _ = gauss_newton(problem, problem.natural_from_free(x_ref))
+    d = np.asarray(flatten(problem.natural_slope(x_ref)))
+    c = inverse_sqrt(d[:, None] * h_nat * d[None, :])
+    trace = minimise(objective, problem, params0, optimizer, precondition=(x_ref, c), progress=progress)
+
+    best = int(np.argmin(np.where(np.isfinite(trace.values), trace.values, np.inf)))
+    free = jax.tree_util.tree_map(lambda a: a[best], trace.params)
+    nat = problem.natural_from_free(free)
+    factors = np.asarray(problem.factors(nat))
+    blocks = problem.residual_blocks(nat)
+    chi2 = tuple(float(np.mean(np.asarray(b) ** 2)) for b in blocks)
+
+    post = None
+    std = lower = upper = None
+    noise = tuple(sigmas)
+    if uncertainty:
+        post = laplace(problem, nat, level=level, rescale=[not g for g in given])
+        std, lower, upper = post.std, post.lower, post.upper
+        noise = tuple(s * k for s, k in zip(sigmas, post.noise_scale))
+
+    vehicles_out = problem.vehicle_models(nat)
+    estimates = []
+    if vehicle_estimate is not None:
+        eta_std = post.block_std("vehicle").reshape(len(uniq), -1) if post is not None else None
+        for k, v in enumerate(vehicles_out):
+            estimates.append({n: (float(getattr(v, n)),
+                                  float(vehicle_estimate.prior_std * eta_std[k, j]) if eta_std is not None else None)
+                              for j, n in enumerate(vehicle_estimate.names)})
+        vehicles_out = tuple(jax.tree_util.tree_map(lambda a: np.asarray(a).item() if np.ndim(a) == 0 else a, v)
+                             for v in vehicles_out)
+    road_out, road_std = known_road, None
+    if road_estimate is not None:
+        road_out = vb.Profile(stations, np.asarray(road_estimate.elevation(nat["road"])))
+        if post is not None:
+            a = np.asarray(jax.jacfwd(road_estimate.elevation)(jnp.asarray(nat["road"])))
+            road_std = np.sqrt(np.clip(np.diag(a @ post.block_covariance("road") @ a.T), 0.0, None))
+
+    return Identification(
+        stiffness_factors=factors, std=std, lower=lower, upper=upper, level=level,
+        history=trace.history[:, best], start_histories=trace.history, objective=float(trace.values[best]),
+        vehicles=tuple(vehicles_out[i] for i in index), vehicle_estimates=tuple(estimates), road=road_out,
+        road_std=road_std, noise=noise, chi2_per_datum=chi2, element_length=L / beam.n_elements,
+        threshold=threshold, converged=bool(trace.converged[best]), n_iterations=int(trace.iterations[best]),
+        elapsed=time.perf_counter() - t0, params=jax.tree_util.tree_map(np.asarray, nat), posterior=post,
+    )

@@ -1,0 +1,238 @@
+"""The identification problem and its objective: ½χ² of the passes plus priors.
+
+For pass ``i`` and recorded channel ``c`` with noise standard deviation
+``σ_ic``, the weighted residual is ``ε_ic(t_k) = (a_model − a_meas)/σ_ic``
+over the ``n_i`` samples that record and model both cover. In the time
+domain the misfit is ``½ Σ_i Σ_c Σ_k ε²``. In the frequency domain the same
+residuals are expressed in the orthonormal real DFT basis,
+
+    ε̂_j = √(2/n)·Re E_j, √(2/n)·Im E_j (0 < j < n/2),  √(1/n)·E_j (j = 0, n/2),
+
+with ``E = rfft(ε)``, and only the bins inside ``band`` (Hz) are kept: over
+the full band this equals the time-domain misfit exactly (Parseval), and for
+white noise each ε̂ is again N(0, 1), so a band-limited misfit is the exact
+likelihood of the band-limited data. Limiting the band discards frequencies
+where the identification model is known to be inaccurate (e.g. the
+numerically damped axle-hop resonances at a coarse time step).
+
+The objective adds the damage :class:`~inverse.Regularisation` and the
+whitened priors of the vehicle and road unknowns (``½‖η‖²``, ``½‖ρ‖²``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import vbijax as vb
+
+from ._parametrisation import DamageBasis, Regularisation
+from ._unknowns import RoadEstimate, VehicleEstimate
+
+
+@dataclasses.dataclass(frozen=True)
+class Misfit:
+    """How records and model are compared.
+
+    ``domain``: ``"time"`` (sample by sample) or ``"frequency"`` (orthonormal
+    DFT coefficients inside ``band``). ``band``: (f_low, f_high) in Hz,
+    ``None`` for everything up to the Nyquist frequency (only used in the
+    frequency domain).
+    """
+
+    domain: str = "time"
+    band: tuple | None = None
+
+    def __post_init__(self):
+        if self.domain not in ("time", "frequency"):
+            raise ValueError(f"misfit: domain must be 'time' or 'frequency', got {self.domain!r}")
+        if self.band is not None:
+            try:
+                lo, hi = (float(b) for b in self.band)
+            except (TypeError, ValueError):
+                raise ValueError(f"band: must be a pair (f_low, f_high) in Hz, got {self.band!r}") from None
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi):
+                raise ValueError(f"band: need 0 <= f_low < f_high (Hz, finite), got {self.band!r}")
+            object.__setattr__(self, "band", (lo, hi))
+
+    def bins(self, n: int, dt: float):
+        """Kept DFT bins of an ``n``-sample record: (real-part bins, imaginary-part bins, weights)."""
+        f = np.fft.rfftfreq(n, dt)
+        lo, hi = (0.0, math.inf) if self.band is None else self.band
+        keep = (f >= lo) & (f <= hi)
+        if not np.any(keep):
+            raise ValueError(f"band: {self.band!r} Hz holds no DFT bin of a {n * dt:.3g} s record "
+                             f"(resolution {1 / (n * dt):.3g} Hz, Nyquist {0.5 / dt:g} Hz)")
+        w = np.full(f.size, math.sqrt(2.0 / n))
+        w[0] = math.sqrt(1.0 / n)
+        interior = np.ones(f.size, bool)
+        interior[0] = False
+        if n % 2 == 0:
+            w[-1] = math.sqrt(1.0 / n)
+            interior[-1] = False
+        return np.flatnonzero(keep), np.flatnonzero(keep & interior), w
+
+    def transform(self, residual, dt: float):
+        """``residual`` (n, n_ch) in the misfit's domain: (m, n_ch)."""
+        if self.domain == "time":
+            return residual
+        n = residual.shape[0]
+        re, im, w = self.bins(n, dt)
+        spec = jnp.fft.rfft(residual, axis=0)
+        return jnp.concatenate([spec.real[re] * w[re, None], spec.imag[im] * w[im, None]], axis=0)
+
+
+class PassInfo(NamedTuple):
+    """Static description of one pass: speed (m/s), index of its vehicle in
+    ``Problem.vehicles``, recorded DOF indices, number of compared samples ``n``
+    and the model's run time (s)."""
+
+    speed: float
+    vehicle: int
+    channels: tuple
+    n: int
+    duration: float
+
+
+@partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["beam", "vehicles", "road", "records", "sigmas", "basis", "vehicle_nominal", "road_stations"],
+    meta_fields=["passes", "groups", "misfit", "regularisation", "vehicle_estimate", "road_estimate", "dt",
+                 "n_modes", "integrator", "contact"],
+)
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """Everything the objective needs (a pytree: arrays are leaves, the rest static).
+
+    ``beam``: the identification model (healthy); ``vehicles``: distinct
+    vehicles (nominal); ``road``: known :class:`vbijax.Profile` or ``None``;
+    ``records[i]`` (n_i, n_ch_i) measured accelerations on the model grid;
+    ``sigmas[i]`` (n_ch_i,) their noise standard deviations; ``basis``;
+    ``vehicle_nominal`` (n_vehicles, n_names) nominal values of the estimated
+    fields or ``None``; ``road_stations`` (n_road,) m or ``None``. Static:
+    ``passes`` (:class:`PassInfo`), ``groups`` (passes simulated together,
+    see :meth:`simulate`), ``misfit``, ``regularisation``, the estimate specs,
+    model ``dt`` (s), ``n_modes``, integrator and contact law.
+    """
+
+    beam: vb.Beam
+    vehicles: tuple
+    road: object
+    records: tuple
+    sigmas: tuple
+    basis: DamageBasis
+    vehicle_nominal: object
+    road_stations: object
+    passes: tuple
+    groups: tuple
+    misfit: Misfit
+    regularisation: Regularisation
+    vehicle_estimate: VehicleEstimate | None
+    road_estimate: RoadEstimate | None
+    dt: float
+    n_modes: int | None
+    integrator: object
+    contact: object
+
+    # --------------------------------------------------------- unknowns
+    def natural_from_free(self, params: dict) -> dict:
+        """Free optimisation variables → natural ones (damage ``z`` → weights ``u``)."""
+        out = dict(params)
+        out["damage"] = self.basis.weights(params["damage"])
+        return out
+
+    def free_from_natural(self, nat: dict) -> dict:
+        out = dict(nat)
+        out["damage"] = self.basis.free(nat["damage"])
+        return out
+
+    def natural_slope(self, params: dict) -> dict:
+        """Elementwise d(natural)/d(free) (the map is diagonal)."""
+        out = {k: jnp.ones_like(v) for k, v in params.items()}
+        out["damage"] = self.basis.weights_slope(params["damage"])
+        return out
+
+    def factors(self, nat: dict):
+        return self.basis.factors_from_weights(nat["damage"])
+
+    def vehicle_models(self, nat: dict) -> tuple:
+        if self.vehicle_estimate is None:
+            return tuple(self.vehicles)
+        return tuple(self.vehicle_estimate.apply(v, self.vehicle_nominal[i], nat["vehicle"][i])
+                     for i, v in enumerate(self.vehicles))
+
+    def road_model(self, nat: dict):
+        if self.road_estimate is None:
+            return self.road
+        return self.road_estimate.profile(self.road_stations, nat["road"])
+
+    # -------------------------------------------------------- simulation
+    def simulate(self, nat: dict) -> tuple:
+        """Model accelerations per pass on the compared window: tuple of (n_i, n_ch_i).
+
+        Passes whose vehicles share a pytree structure form a group run as
+        one ``vmap`` over speed (and vehicle, when they differ) for the
+        group's longest crossing: one scan instead of one per pass, several
+        times faster to run and to compile. Samples after a pass's own
+        crossing are simply not compared.
+        """
+        beam = self.beam.with_stiffness_factors(self.factors(nat))
+        vehicles = self.vehicle_models(nat)
+        road = self.road_model(nat)
+        out = [None] * len(self.passes)
+        for members, duration in self.groups:
+            which = [self.passes[i].vehicle for i in members]
+            speeds = jnp.asarray([self.passes[i].speed for i in members])
+            if len(set(which)) == 1:
+                veh, axis = vehicles[which[0]], None
+            else:
+                veh, axis = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *[vehicles[k] for k in which]), 0
+
+            def run(speed, vehicle):
+                return vb.simulate(beam, vehicle, speed=speed, dt=self.dt, road=road, integrator=self.integrator,
+                                   contact=self.contact, duration=duration, n_modes=self.n_modes).vehicle_acceleration
+
+            acc = jax.vmap(run, in_axes=(0, axis))(speeds, veh)
+            for j, i in enumerate(members):
+                info = self.passes[i]
+                out[i] = acc[j, : info.n][:, np.asarray(info.channels)]
+        return tuple(out)
+
+    def residual_blocks(self, nat: dict) -> tuple:
+        """Weighted residuals per pass in the misfit's domain: tuple of (m_i, n_ch_i)."""
+        return tuple(self.misfit.transform((model - rec) / sig, self.dt)
+                     for model, rec, sig in zip(self.simulate(nat), self.records, self.sigmas))
+
+    def penalty(self, nat: dict):
+        """Regularisation and priors (scalar), in units of ½χ²."""
+        out = self.regularisation.penalty(self.factors(nat))
+        for key in ("vehicle", "road"):
+            if key in nat:
+                out = out + 0.5 * jnp.sum(nat[key] ** 2)
+        return out
+
+
+def pass_groups(passes, vehicles) -> tuple:
+    """Group passes by vehicle pytree structure: ((pass indices), duration s) per group."""
+    groups: dict = {}
+    for i, info in enumerate(passes):
+        key = jax.tree_util.tree_structure(vehicles[info.vehicle])
+        groups.setdefault(key, []).append(i)
+    return tuple((tuple(m), max(passes[i].duration for i in m)) for m in groups.values())
+
+
+def objective_natural(problem: Problem, nat: dict):
+    """½χ² + penalty at natural unknowns ``nat``."""
+    chi2 = sum(jnp.sum(b**2) for b in problem.residual_blocks(nat))
+    return 0.5 * chi2 + problem.penalty(nat)
+
+
+def objective(problem: Problem, params: dict):
+    """The objective at the free optimisation variables ``params`` (what the optimiser minimises)."""
+    return objective_natural(problem, problem.natural_from_free(params))

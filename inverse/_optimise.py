@@ -1,0 +1,240 @@
+"""Multi-start gradient-based minimisation with optax (L-BFGS or Adam).
+
+The starts run together: one jitted step advances every start by one
+iteration, and a Python loop around it checks the stopping rule and drives a
+tqdm progress bar. Inside the step the starts are mapped with
+``jax.lax.map``, not ``vmap``: L-BFGS's zoom line search is a
+``while_loop``, and a batched ``while_loop`` runs every start for as many
+trials as the slowest one needs (each trial a full simulation), and with a
+large body (three 2 700-step passes) it wedges the XLA CPU runtime of JAX
+0.10. The final objective values are evaluated with ``vmap``. A start stops when its objective decreased by
+less than ``tol`` over the last ``patience`` iterations (or went non-finite,
+when it is reset to its last finite point); from then on it is frozen. The
+step takes the problem as an argument, so repeated identifications with the
+same shapes reuse the compiled code.
+
+Preconditioning: given a point ``x₀`` and a matrix ``C`` (P × P), the starts
+are moved to whitened variables ``ξ`` with ``x = x₀ + C ξ``. With ``C =
+H₀^(−1/2)`` from the Gauss–Newton Hessian at ``x₀`` the objective is close to
+``½‖ξ‖²`` plus a linear term near ``x₀``: L-BFGS then starts with a well
+scaled problem instead of one whose curvatures span many decades (damage
+near a support vs at midspan, road elevations in mm, vehicle parameters).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from tqdm.auto import tqdm
+
+
+@dataclasses.dataclass(frozen=True)
+class Optimizer:
+    """Optimiser settings.
+
+    ``method``: ``"lbfgs"`` (optax.lbfgs with its zoom line search) or
+    ``"adam"``. ``max_iter`` iterations at most; ``tol``: absolute decrease
+    of the objective (units of ½χ²: 1 is one unit of misfit, far below
+    what is statistically significant at ≪ 1) over ``patience`` iterations
+    below which a start stops. ``learning_rate``: Adam's step size (in the
+    free variables). ``memory_size``, ``max_linesearch_steps``: L-BFGS.
+    """
+
+    method: str = "lbfgs"
+    max_iter: int = 150
+    tol: float = 1e-2
+    patience: int = 3
+    learning_rate: float = 0.05
+    memory_size: int = 10
+    max_linesearch_steps: int = 15
+
+    def __post_init__(self):
+        if self.method not in ("lbfgs", "adam"):
+            raise ValueError(f"optimizer.method: must be 'lbfgs' or 'adam', got {self.method!r}")
+        for name, lo in (("max_iter", 1), ("patience", 1), ("memory_size", 1), ("max_linesearch_steps", 1)):
+            x = getattr(self, name)
+            if isinstance(x, bool) or not isinstance(x, int) or x < lo:
+                raise ValueError(f"optimizer.{name}: must be an integer >= {lo}, got {x!r}")
+        for name in ("tol", "learning_rate"):
+            x = getattr(self, name)
+            if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
+                raise ValueError(f"optimizer.{name}: must be a finite number > 0, got {x!r}")
+
+    def transformation(self):
+        if self.method == "adam":
+            return optax.adam(self.learning_rate)
+        return optax.lbfgs(memory_size=self.memory_size,
+                           linesearch=optax.scale_by_zoom_linesearch(self.max_linesearch_steps))
+
+
+@partial(jax.jit, static_argnames=("fun", "settings"))
+def _init(problem, params, *, fun, settings: Optimizer):
+    del problem, fun
+    state = jax.vmap(settings.transformation().init)(params)
+    # Strong types: optax's init leaves some counters weakly typed while the
+    # update returns them strongly typed, which would make the second call of
+    # the step compile again.
+    return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=a.dtype), state)
+
+
+@partial(jax.jit, static_argnames=("fun", "settings"))
+def _step(problem, params, state, done, *, fun, settings: Optimizer):
+    """One iteration of every start: returns (params, state, objective at the input params)."""
+    opt = settings.transformation()
+
+    def one(p, s, d):
+        f = partial(fun, problem)
+        if settings.method == "lbfgs":
+            value, grad = optax.value_and_grad_from_state(f)(p, state=s)
+            updates, s_new = opt.update(grad, s, p, value=value, grad=grad, value_fn=f)
+        else:
+            value, grad = jax.value_and_grad(f)(p)
+            updates, s_new = opt.update(grad, s, p)
+        p_new = optax.apply_updates(p, updates)
+        # Frozen starts keep their point and state (a converged L-BFGS state
+        # could otherwise divide by a vanishing curvature pair).
+        keep = partial(jax.tree_util.tree_map, lambda old, new: jnp.where(d, old, new))
+        return keep(p, p_new), keep(s, s_new), value
+
+    # lax.map, not vmap: see the module docstring (batched while_loop of the line search).
+    return jax.lax.map(lambda a: one(*a), (params, state, done))
+
+
+@partial(jax.jit, static_argnames=("fun",))
+def _values(problem, params, *, fun):
+    return jax.vmap(partial(fun, problem))(params)
+
+
+def layout(params: dict) -> tuple:
+    """Static description ((key, shape), ...) of a dict of arrays, keys sorted."""
+    return tuple((k, tuple(np.shape(params[k]))) for k in sorted(params))
+
+
+def flatten(params: dict):
+    """Concatenate a dict of arrays (keys sorted) into one vector."""
+    return jnp.concatenate([jnp.ravel(params[k]) for k in sorted(params)])
+
+
+def unflatten(flat, lay: tuple) -> dict:
+    out, i = {}, 0
+    for k, shape in lay:
+        size = int(np.prod(shape, dtype=int))
+        out[k] = flat[i:i + size].reshape(shape)
+        i += size
+    return out
+
+
+@partial(jax.tree_util.register_dataclass, data_fields=["problem", "origin", "transform"],
+         meta_fields=["fun", "lay"])
+@dataclasses.dataclass(frozen=True)
+class Whitened:
+    """``fun(problem, unflatten(origin + transform @ xi))`` as a problem of its own."""
+
+    problem: object
+    origin: object
+    transform: object
+    fun: object
+    lay: tuple
+
+    def params(self, xi) -> dict:
+        return unflatten(self.origin + self.transform @ xi, self.lay)
+
+
+def _whitened_objective(w: Whitened, xi):
+    return w.fun(w.problem, w.params(xi))
+
+
+@dataclasses.dataclass(frozen=True)
+class Trace:
+    """Outcome of :func:`minimise`: final ``params`` (leading axis = start),
+    ``values`` (n_starts,), ``history`` (n_iter + 1, n_starts) objective per
+    iteration (row 0 the start), ``iterations`` (n_starts,) used,
+    ``converged`` (n_starts,) bool."""
+
+    params: dict
+    values: np.ndarray
+    history: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+
+
+def _select(mask, a, b):
+    """Per start: ``a`` where ``mask`` else ``b`` (pytrees with a leading start axis)."""
+    sel = jnp.asarray(mask)
+    return jax.tree_util.tree_map(lambda x, y: jnp.where(sel.reshape((-1,) + (1,) * (x.ndim - 1)), x, y), a, b)
+
+
+def minimise(fun, problem, params0, settings: Optimizer, *, precondition=None, progress: bool = True,
+             desc: str = "identify") -> Trace:
+    """Minimise ``fun(problem, params)`` from each start in ``params0`` (leading axis) in parallel.
+
+    ``params`` is a dict of arrays. ``precondition``: optional ``(x0, C)``
+    with ``x0`` a dict like one start and ``C`` (P, P) (module docstring).
+    """
+    n_starts = jax.tree_util.tree_leaves(params0)[0].shape[0]
+    if precondition is not None:
+        x0, c = precondition
+        lay = layout(x0)
+        origin = flatten(x0)
+        c = jnp.asarray(c)
+        if c.shape != (origin.size, origin.size):
+            raise ValueError(f"precondition: C must be ({origin.size}, {origin.size}), got {c.shape}")
+        w = Whitened(problem, origin, c, fun, lay)
+        starts = jax.vmap(flatten)(params0) - origin[None, :]
+        xi0 = jnp.linalg.solve(c, starts.T).T
+        tr = minimise(_whitened_objective, w, xi0, settings, progress=progress, desc=desc)
+        return dataclasses.replace(tr, params=jax.vmap(w.params)(tr.params))
+    params = params0
+    state = _init(problem, params, fun=fun, settings=settings)
+    done = np.zeros(n_starts, bool)
+    failed = np.zeros(n_starts, bool)
+    failed_value = np.full(n_starts, np.inf)
+    converged = np.zeros(n_starts, bool)
+    iterations = np.zeros(n_starts, int)
+    history = []
+    last_good = params
+    bar = tqdm(total=settings.max_iter, desc=desc, disable=not progress, leave=False)
+    try:
+        for it in range(settings.max_iter):
+            new_params, new_state, value = _step(problem, params, state, jnp.asarray(done), fun=fun,
+                                                 settings=settings)
+            value = np.array(value)
+            bad = ~np.isfinite(value) & ~done
+            if np.any(bad):
+                # The current point of these starts is unusable: return them to
+                # their last finite iterate and stop them there.
+                new_params = _select(bad, last_good, new_params)
+                failed_value[bad] = history[-1][bad] if history else np.inf
+                failed |= bad
+                done |= bad
+            value[failed] = failed_value[failed]
+            history.append(value)
+            iterations[~done] = it + 1
+            if it >= settings.patience:
+                decrease = history[-settings.patience - 1] - value
+                newly = (~done) & (decrease < settings.tol)
+                converged |= newly
+                done |= newly
+            last_good, params, state = params, new_params, new_state
+            finite = value[np.isfinite(value)]
+            bar.update(1)
+            bar.set_postfix(objective=f"{finite.min():.6g}" if finite.size else "nan",
+                            running=int(np.count_nonzero(~done)))
+            if np.all(done):
+                break
+    finally:
+        bar.close()
+    final = np.asarray(_values(problem, params, fun=fun))
+    bad = ~np.isfinite(final)
+    if np.any(bad):
+        # The last step of a start still running diverged: keep its previous point.
+        params = _select(bad, last_good, params)
+        final = np.asarray(_values(problem, params, fun=fun))
+    history.append(final)
+    return Trace(params, final, np.asarray(history), iterations, converged)

@@ -1,0 +1,60 @@
+"""Figure of an identification: identified vs true stiffness factors with the interval band."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _plt():
+    import sys
+
+    import matplotlib
+
+    # Headless unless a notebook kernel is driving the figures.
+    if "ipykernel" not in sys.modules and matplotlib.get_backend().lower() != "agg":
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _steps(edges, values):
+    """Step-plot coordinates of a piecewise-constant field on element ``edges``."""
+    return np.repeat(edges, 2)[1:-1], np.repeat(values, 2)
+
+
+def plot_identification(result, true_factors=None, ax=None, title: str = ""):
+    """Identified stiffness factors per element (step line), the Laplace band and the truth.
+
+    ``result``: an :class:`~inverse.Identification`; ``true_factors``
+    (n_elements of the result, or any other count over the same span) drawn
+    dashed; ``ax`` an existing axes. The zone threshold is drawn as a dotted
+    line at ``1 − threshold``. Returns the figure.
+    """
+    plt = _plt()
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(8, 3.6), constrained_layout=True)
+    else:
+        fig = ax.figure
+    edges = np.arange(result.n_elements + 1) * result.element_length
+    if result.lower is not None:
+        xs, lo = _steps(edges, result.lower)
+        _, hi = _steps(edges, result.upper)
+        ax.fill_between(xs, lo, hi, color="C0", alpha=0.25, lw=0,
+                        label=f"{100 * result.level:.0f} % interval (Laplace)")
+    xs, f = _steps(edges, result.stiffness_factors)
+    ax.plot(xs, f, color="C0", lw=1.6, label="identified")
+    if true_factors is not None:
+        t = np.asarray(true_factors, float)
+        te = np.linspace(0.0, result.length, t.size + 1)
+        xt, ft = _steps(te, t)
+        ax.plot(xt, ft, color="k", lw=1.2, ls="--", label="true")
+    ax.axhline(1.0 - result.threshold, color="C3", lw=0.8, ls=":", label=f"zone threshold ({100 * result.threshold:.0f} %)")
+    ax.set_xlim(0.0, result.length)
+    ax.set_xlabel("position along the span (m)")
+    ax.set_ylabel("EI factor")
+    if title:
+        ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower left", fontsize=8)
+    return fig

@@ -1,0 +1,106 @@
+"""The outcome of an identification and the damage zones read from it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from vbijax._io import ElementGrid
+
+
+def find_zones(factors, length: float, threshold: float = 0.05) -> list:
+    """Contiguous runs of elements with EI loss ``1 − f`` above ``threshold``.
+
+    ``factors`` (n_elements,) on equal elements over ``length`` (m). Returns
+    a list of ``(start m, end m, loss)`` with the run's element boundaries and
+    its largest loss, left to right.
+    """
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"threshold: must lie in (0, 1) (an EI loss), got {threshold!r}")
+    loss = 1.0 - np.asarray(factors, float)
+    n = loss.size
+    le = float(length) / n
+    above = np.concatenate([[False], loss > threshold, [False]])
+    edges = np.flatnonzero(np.diff(above.astype(int)))
+    out = []
+    for a, b in zip(edges[::2], edges[1::2]):
+        out.append((a * le, b * le, float(loss[a:b].max())))
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Identification(ElementGrid):
+    """Result of :func:`~inverse.identify`.
+
+    ``stiffness_factors`` (n_elements,): identified EI multipliers in
+    (0, 1]; ``std``, ``lower``, ``upper`` (n_elements,): Laplace standard
+    deviation and interval of level ``level`` (90 % by default; ``None``
+    without uncertainty); ``history`` (n_iter + 1,): objective (½χ² +
+    penalty) of the selected start per iteration, the last entry at the
+    returned point; ``start_histories`` (n_iter + 1, n_starts) all starts;
+    ``objective`` final value; ``vehicles``: the vehicle of each pass, with
+    any estimated fields set to their estimates; ``vehicle_estimates``:
+    estimated fields per distinct vehicle, ``{name: (value, relative std)}``;
+    ``road``: the road used (given, or the estimated :class:`vbijax.Profile`),
+    ``road_std`` (n_road,) m for an estimated one; ``noise``: per pass the
+    noise levels (n_ch,) behind the intervals; ``chi2_per_datum`` per pass at
+    the optimum with the initial noise levels; ``element_length`` m;
+    ``threshold`` the default EI loss for :meth:`zones`; ``converged``
+    whether the selected start met the tolerance; ``elapsed`` s wall clock.
+    ``params`` the natural unknowns at the optimum and ``posterior`` the
+    :class:`~inverse.Posterior` (or ``None``).
+    """
+
+    stiffness_factors: np.ndarray
+    std: np.ndarray | None
+    lower: np.ndarray | None
+    upper: np.ndarray | None
+    level: float
+    history: np.ndarray
+    start_histories: np.ndarray
+    objective: float
+    vehicles: tuple
+    vehicle_estimates: tuple
+    road: object
+    road_std: np.ndarray | None
+    noise: tuple
+    chi2_per_datum: tuple
+    element_length: float
+    threshold: float
+    converged: bool
+    n_iterations: int
+    elapsed: float
+    params: dict
+    posterior: object
+
+    @property
+    def loss(self) -> np.ndarray:
+        """(n_elements,) identified EI loss ``1 − f``."""
+        return 1.0 - self.stiffness_factors
+
+    @property
+    def vehicle(self):
+        """The (estimated) vehicle of the first pass."""
+        return self.vehicles[0]
+
+    def zones(self, threshold: float | None = None) -> list:
+        """Damage zones ``[(start m, end m, loss)]``: contiguous elements with loss above
+        ``threshold`` (default :attr:`threshold`), the loss being the run's maximum."""
+        return find_zones(self.stiffness_factors, self.length, self.threshold if threshold is None else threshold)
+
+    def covers(self, true_factors) -> np.ndarray:
+        """(n_elements,) bool: the interval holds the true factor of each element."""
+        if self.lower is None:
+            raise ValueError("covers: this identification was run with uncertainty=False")
+        t = np.asarray(true_factors, float)
+        if t.shape != self.stiffness_factors.shape:
+            raise ValueError(f"true_factors: must have shape {self.stiffness_factors.shape}, got {t.shape}")
+        return (t >= self.lower - 1e-12) & (t <= self.upper + 1e-12)
+
+    def summary(self) -> str:
+        zones = self.zones()
+        z = ", ".join(f"{a:.2f}–{b:.2f} m: {100 * c:.1f} %" for a, b, c in zones) or "none (healthy)"
+        return (f"identification: objective {self.objective:.6g} after {self.n_iterations} iterations "
+                f"({'converged' if self.converged else 'not converged'}, {self.elapsed:.1f} s); "
+                f"zones above {100 * self.threshold:.0f} %: {z}")

@@ -1,0 +1,147 @@
+"""Laplace (Gauss–Newton) approximation of the posterior at the optimum.
+
+With the weighted residuals ``ε(θ)`` (N,) and the penalty ``R(θ)`` in the
+natural unknowns θ (damage weights u, whitened vehicle and road variables),
+the objective ``½‖ε‖² + R`` has the Gauss–Newton Hessian
+
+    H = JᵀJ + ∇²R,   J = ∂ε/∂θ (N × P, by forward mode: P ≪ N),
+
+and the posterior is approximated by ``N(θ*, H⁻¹)``. The damage block is
+mapped to the element factors by the delta method, ``Σ_f = G Σ_uu Gᵀ`` with
+``G = ∂f/∂u`` at u*; nuisance unknowns are marginalised by taking the block.
+The interval of level ``p`` is ``f ± z_p σ_f`` (z = 1.645 for 90 %) clipped
+to the admissible range [f_min, 1]. Where the noise level was estimated, it
+is re-estimated from the residuals at the optimum, per pass and channel
+(``s² = mean ε²``, so that each block has unit χ² per datum); this folds any
+model error into the noise, which makes the interval honest about it to
+first order.
+
+The approximation is local: it ignores the bound u ≥ 0 (the interval is
+clipped instead) and treats the frequency-limited misfit as the likelihood
+of the data it keeps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+from statistics import NormalDist
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._loss import Problem
+
+def _keys(nat):
+    # Sorted, the order of inverse._optimise.flatten.
+    return tuple(sorted(nat))
+
+
+@jax.jit
+def _linearise(problem: Problem, nat: dict):
+    def flat(n):
+        return jnp.concatenate([b.ravel() for b in problem.residual_blocks(n)])
+
+    r = flat(nat)
+    jac = jax.jacfwd(flat)(nat)
+    hess = jax.hessian(problem.penalty)(nat)
+    g = jax.jacfwd(problem.basis.factors_from_weights)(nat["damage"])
+    return r, jac, hess, g
+
+
+@dataclasses.dataclass(frozen=True)
+class Posterior:
+    """Laplace posterior summary.
+
+    ``std``, ``lower``, ``upper`` (n_elements,): standard deviation and
+    interval of level ``level`` of the stiffness factors; ``factor_covariance``
+    (n_elements, n_elements); ``covariance`` (P, P) of the natural unknowns in
+    the order of ``slices`` (name → slice); ``noise_scale``: per pass, the
+    factor (n_ch,) applied to the noise levels (1 where they were given).
+    """
+
+    std: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    level: float
+    factor_covariance: np.ndarray
+    covariance: np.ndarray
+    slices: dict
+    noise_scale: tuple
+
+    def block_std(self, name: str) -> np.ndarray:
+        """Posterior standard deviations of one group of natural unknowns."""
+        s = self.slices[name]
+        return np.sqrt(np.clip(np.diag(self.covariance)[s], 0.0, None))
+
+    def block_covariance(self, name: str) -> np.ndarray:
+        s = self.slices[name]
+        return self.covariance[s, s]
+
+
+def gauss_newton(problem: Problem, nat: dict, rescale=None):
+    """Gauss–Newton Hessian ``JᵀJ + ∇²R`` at ``nat`` (P, P), natural unknowns, keys sorted.
+
+    ``rescale``: per pass, whether to re-estimate its noise from the
+    residuals (``None``: no pass). Returns ``(H, slices, noise_scale, G)``
+    with ``slices`` name → slice of the flat unknowns, ``noise_scale`` per
+    pass (n_ch,) and ``G = ∂f/∂u`` (n_elements, n_basis).
+    """
+    r, jac, hess, g = _linearise(problem, nat)
+    r = np.asarray(r)
+    keys = _keys(nat)
+    sizes = [int(np.size(nat[k])) for k in keys]
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    slices = {k: slice(int(offsets[i]), int(offsets[i + 1])) for i, k in enumerate(keys)}
+    j = np.concatenate([np.asarray(jac[k]).reshape(r.size, -1) for k in keys], axis=1)
+    h_prior = np.block([[np.asarray(hess[a][b]).reshape(np.size(nat[a]), np.size(nat[b])) for b in keys]
+                        for a in keys])
+    # Rows of each pass and channel (blocks are raveled row-major: channel fastest).
+    rescale = (False,) * len(problem.passes) if rescale is None else tuple(rescale)
+    scale_rows = np.ones(r.size)
+    noise_scale = []
+    start = 0
+    for info, do in zip(problem.passes, rescale):
+        n_ch = len(info.channels)
+        m = problem.misfit.transform(np.zeros((info.n, n_ch)), problem.dt).shape[0]
+        block = r[start:start + m * n_ch].reshape(m, n_ch)
+        s = np.sqrt(np.mean(block**2, axis=0)) if do else np.ones(n_ch)
+        s = np.where(s > 0, s, 1.0)
+        scale_rows[start:start + m * n_ch] = np.tile(1.0 / s, m)
+        noise_scale.append(s)
+        start += m * n_ch
+    j = j * scale_rows[:, None]
+    h = j.T @ j + 0.5 * (h_prior + h_prior.T)
+    return 0.5 * (h + h.T), slices, tuple(noise_scale), np.asarray(g)
+
+
+def inverse_sqrt(h, floor: float = 1e-10):
+    """Symmetric ``H^(−1/2)`` with eigenvalues floored at ``floor·max``."""
+    w, v = np.linalg.eigh(h)
+    w = np.maximum(w, floor * max(float(w.max()), 1e-300))
+    return (v / np.sqrt(w)) @ v.T
+
+
+def laplace(problem: Problem, nat: dict, *, level: float = 0.9, rescale=None) -> Posterior:
+    """Laplace approximation at the optimum ``nat`` (natural unknowns).
+
+    ``rescale``: per pass, whether to re-estimate its noise from the
+    residuals (default: every pass).
+    """
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level: must lie in (0, 1), got {level!r}")
+    rescale = (True,) * len(problem.passes) if rescale is None else tuple(rescale)
+    h, slices, noise_scale, g = gauss_newton(problem, nat, rescale)
+    w, v = np.linalg.eigh(h)
+    w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-300))
+    cov = (v / w) @ v.T
+    sd = slices["damage"]
+    cov_f = g @ cov[sd, sd] @ g.T
+    std = np.sqrt(np.clip(np.diag(cov_f), 0.0, None))
+    f = np.asarray(problem.factors(nat))
+    z = NormalDist().inv_cdf(0.5 + 0.5 * level)
+    lo_bound = float(problem.basis.lower)
+    lower = np.clip(f - z * std, lo_bound, 1.0)
+    upper = np.clip(f + z * std, lo_bound, 1.0)
+    return Posterior(std, lower, upper, level, cov_f, cov, slices, noise_scale)

@@ -1,0 +1,253 @@
+"""inverse/: parametrisation, misfit, measurements, gradients and a small end-to-end identification."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import inverse
+import vbijax as vb
+
+from conftest import HC_VEHICLE
+
+# A small identification model: short runs, few unknowns, quick to compile.
+SMALL_BEAM = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, damping_ratio=0.03)
+
+
+@pytest.fixture(scope="module")
+def small_beam():
+    return vb.Beam.uniform(n_elements=12, **SMALL_BEAM)
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    return vb.HalfCar(**HC_VEHICLE)
+
+
+# --------------------------------------------------------------------------- damage field
+def test_bsplines_are_a_partition_of_unity_and_healthy_at_zero(small_beam):
+    basis = inverse.DamageBasis.bsplines(small_beam, n_basis=6, degree=2)
+    # Element averages of a partition of unity sum to one in every element.
+    np.testing.assert_allclose(basis.matrix.sum(axis=1), 1.0, atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(basis.factors_from_weights(jnp.zeros(6))), 1.0)
+
+
+def test_factors_stay_in_bounds_and_free_inverts_weights(small_beam):
+    basis = inverse.DamageBasis.bumps(small_beam, n_basis=5, bounds=(0.2, 1.0))
+    z = jnp.linspace(-3.0, 30.0, 5)
+    f = np.asarray(basis.factors(z))
+    assert np.all(f >= 0.2 - 1e-12) and np.all(f <= 1.0)  # tanh saturates to the bound in float64
+    u = jnp.asarray([1e-3, 0.05, 0.3, 1.0, 4.0])
+    np.testing.assert_allclose(np.asarray(basis.weights(basis.free(u))), np.asarray(u), rtol=1e-12)
+    # For small losses the map is the identity: loss ≈ B u.
+    small = jnp.full(5, 1e-4)
+    np.testing.assert_allclose(np.asarray(basis.loss_from_weights(small)), basis.matrix @ np.asarray(small),
+                               rtol=1e-6)
+
+
+def test_bounds_that_exclude_the_healthy_state_are_refused(small_beam):
+    with pytest.raises(ValueError, match="exclude the healthy state"):
+        inverse.DamageBasis.bsplines(small_beam, bounds=(0.1, 0.9))
+    with pytest.raises(ValueError, match="lower bound"):
+        inverse.DamageBasis.elements(small_beam, bounds=(0.0, 1.0))
+
+
+def test_regularisation_penalties():
+    f = jnp.asarray([1.0, 0.7, 0.7, 1.0])
+    assert float(inverse.Regularisation(l2=2.0).penalty(f)) == pytest.approx(0.5 * 2.0 * 2 * 0.09)
+    # Smoothed total variation → tv · Σ|Δf| for ε ≪ |Δf|.
+    tv = float(inverse.Regularisation(tv=1.0, tv_smoothing=1e-9).penalty(f))
+    assert tv == pytest.approx(0.6, rel=1e-6)
+    with pytest.raises(ValueError, match="Regularisation.l2"):
+        inverse.Regularisation(l2=-1.0)
+
+
+def test_zones_are_contiguous_runs_above_the_threshold():
+    f = np.ones(10)
+    f[2:4] = 0.7
+    f[7] = 0.93
+    zones = inverse.find_zones(f, 10.0, threshold=0.05)
+    assert zones == [(2.0, 4.0, pytest.approx(0.3)), (7.0, 8.0, pytest.approx(0.07))]
+    assert inverse.find_zones(np.ones(10), 10.0) == []
+
+
+# --------------------------------------------------------------------------- misfit
+def test_full_band_frequency_misfit_equals_time_misfit_parseval():
+    rng = np.random.default_rng(0)
+    for n in (64, 65):  # even and odd lengths (Nyquist bin present or not)
+        r = jnp.asarray(rng.normal(size=(n, 2)))
+        spec = inverse.Misfit("frequency").transform(r, 1e-3)
+        np.testing.assert_allclose(float(jnp.sum(spec**2)), float(jnp.sum(r**2)), rtol=1e-12)
+
+
+def test_band_limited_misfit_keeps_white_noise_unit_variance():
+    # The orthonormal DFT maps white N(0, 1) residuals to N(0, 1) coefficients.
+    r = jax.random.normal(jax.random.PRNGKey(1), (4096, 1), dtype=jnp.float64)
+    spec = np.asarray(inverse.Misfit("frequency", band=(10.0, 200.0)).transform(r, 1e-3))
+    # Var of a χ² mean over m ≈ 2·(200−10)·4.096 ≈ 1556 coefficients: std ≈ √(2/m) ≈ 0.036.
+    assert np.mean(spec**2) == pytest.approx(1.0, abs=4 * np.sqrt(2 / spec.size))
+
+
+def test_band_without_bins_is_refused():
+    with pytest.raises(ValueError, match="band: .* holds no DFT bin"):
+        inverse.Misfit("frequency", band=(0.01, 0.02)).bins(100, 1e-3)
+
+
+# --------------------------------------------------------------------------- measurements
+def test_noise_estimate_from_second_differences():
+    t = np.arange(20000) * 1e-3
+    signal = np.sin(2 * np.pi * 2.0 * t)[:, None]
+    noisy = signal + 0.01 * np.random.default_rng(2).normal(size=signal.shape)
+    # MAD of n ≈ 2·10⁴ second differences: relative error ≈ 1.1/√n ≈ 1 %.
+    assert inverse.estimate_noise(noisy)[0] == pytest.approx(0.01, rel=0.05)
+
+
+def test_resampling_keeps_a_slow_signal_and_reports_the_filtered_noise():
+    dt = 5e-4
+    t = np.arange(40001) * dt
+    acc = np.stack([np.sin(2 * np.pi * 3.0 * t), np.cos(2 * np.pi * 1.0 * t)], axis=1)
+    m = inverse.Measurement(10.0, dt, acc, ("bounce", "pitch"), noise=[0.1, 0.1])
+    r = m.resample(1e-3)
+    expected = np.stack([np.sin(2 * np.pi * 3.0 * r.t), np.cos(2 * np.pi * 1.0 * r.t)], axis=1)
+    np.testing.assert_allclose(r.vehicle_acceleration, expected, atol=1e-4)
+    # The reported noise is what is left of white noise after the anti-alias filter:
+    # about 1/√2 of it for half the bandwidth (less the filter's transition band).
+    white = 0.1 * np.random.default_rng(4).normal(size=acc.shape)
+    filtered = inverse.Measurement(10.0, dt, white, ("bounce", "pitch")).resample(1e-3).vehicle_acceleration
+    # Std of a std estimate from n = 2·10⁴ samples: ≈ 1/√(2n) = 0.5 %.
+    np.testing.assert_allclose(r.noise, np.std(filtered[100:-100], axis=0), rtol=0.03)
+    assert 0.6 < r.noise[0] / 0.1 < 1 / np.sqrt(2)
+    with pytest.raises(ValueError, match="cannot be resampled to the finer model step"):
+        m.resample(1e-4)
+
+
+def test_csv_and_npz_round_trip(tmp_path):
+    acc = np.random.default_rng(3).normal(size=(50, 2))
+    m = inverse.Measurement(9.0, 1e-3, acc, ("bounce", "pitch"))
+    m.save_csv(tmp_path / "m.csv")
+    back = inverse.load_csv(tmp_path / "m.csv", 9.0)
+    np.testing.assert_allclose(back.vehicle_acceleration, acc, rtol=1e-15)
+    assert back.channels == ("bounce", "pitch") and back.dt == pytest.approx(1e-3)
+    m.save_npz(tmp_path / "m.npz")
+    back = inverse.load_npz(tmp_path / "m.npz")
+    np.testing.assert_array_equal(back.vehicle_acceleration, acc)
+    assert back.speed == 9.0
+
+
+@pytest.mark.parametrize("text, message", [
+    ("time,bounce\n0,1\n0.002,2\n0.001,3\n", "times must increase strictly"),
+    ("time,bounce\n0,1\n0.001,nan\n0.002,3\n", "NaN"),
+    ("t,bounce\n0,1\n0.001,2\n", "time_column: 'time' is not in the header"),
+    ("time,bounce\n0,1\n0.001,x\n", "row 2, column 'bounce'"),
+])
+def test_bad_csv_files_name_the_problem(tmp_path, text, message):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=message):
+        inverse.load_csv(path, 10.0)
+
+
+def test_missing_columns_are_named(tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("time,bounce\n0,1\n0.001,2\n0.002,3\n")
+    with pytest.raises(ValueError, match=r"channels: \['pitch'\] not in the header"):
+        inverse.load_csv(path, 10.0, channels=("bounce", "pitch"))
+
+
+# --------------------------------------------------------------------------- identify: bad input
+@pytest.fixture(scope="module")
+def record(small_beam, vehicle):
+    f = vb.zone_factors(small_beam, start=10.0, end=12.5, loss=0.3)
+    return inverse.synthetic_measurement(small_beam, vehicle, 10.0, 2e-3, factors=f, noise=0.02,
+                                         key=jax.random.PRNGKey(0), known_noise=True)
+
+
+def test_identify_bad_input(small_beam, vehicle, record):
+    with pytest.raises(ValueError, match="measurements: zero passes"):
+        inverse.identify(small_beam, vehicle, [])
+    short = inverse.Measurement(record.speed, record.dt, record.vehicle_acceleration[: record.n_samples // 2],
+                                record.channels)
+    with pytest.raises(ValueError, match=r"measurements\[0\].vehicle_acceleration: the record covers .* at least 90"):
+        inverse.identify(small_beam, vehicle, [short])
+    wrong = inverse.Measurement(record.speed, record.dt, record.vehicle_acceleration, ("bounce", "roll"))
+    with pytest.raises(ValueError, match=r"measurements\[0\].channels: \['roll'\] not among the vehicle's DOFs"):
+        inverse.identify(small_beam, vehicle, [wrong])
+    with pytest.raises(ValueError, match="cannot be resampled to the finer model step"):
+        inverse.identify(small_beam, vehicle, [record], dt=1e-3)
+    with pytest.raises(ValueError, match="exclude the healthy state"):
+        inverse.identify(small_beam, vehicle, [record], bounds=(0.1, 0.95))
+    with pytest.raises(ValueError, match="identification model must be the healthy beam"):
+        inverse.identify(small_beam.with_stiffness_factors(np.full(12, 0.9)), vehicle, [record])
+    with pytest.raises(ValueError, match="vehicle_acceleration: holds 1 non-finite"):
+        inverse.Measurement(10.0, 1e-3, np.array([[0.0], [np.nan], [1.0]]))
+
+
+# --------------------------------------------------------------------------- gradients
+def test_objective_gradient_equals_central_differences(small_beam, vehicle, record):
+    # The objective is what the optimiser sees: ½χ² of the residuals plus the prior.
+    basis = inverse.DamageBasis.bsplines(small_beam, n_basis=4)
+    info = inverse._loss.PassInfo(record.speed, 0, (0, 1), record.n_samples,
+                                  (record.n_samples - 1) * record.dt)
+    p = inverse.Problem(beam=small_beam, vehicles=(vehicle,), road=None, records=(jnp.asarray(record.vehicle_acceleration),),
+                sigmas=(jnp.asarray(record.noise),), basis=basis, vehicle_nominal=None, road_stations=None,
+                passes=(info,), groups=inverse._loss.pass_groups((info,), (vehicle,)),
+                misfit=inverse.Misfit("time"), regularisation=inverse.Regularisation(l2=1.0),
+                vehicle_estimate=None, road_estimate=None, dt=record.dt, n_modes=None,
+                integrator=vb.HHT(), contact=vb.LinearContact())
+    z = basis.free(jnp.asarray([0.05, 0.1, 0.2, 0.02]))
+    fun = jax.jit(lambda x: inverse.objective(p, {"damage": x}))
+    g = np.asarray(jax.grad(lambda x: inverse.objective(p, {"damage": x}))(z))
+    h = 1e-5
+    fd = np.array([(fun(z.at[i].add(h)) - fun(z.at[i].add(-h))) / (2 * h) for i in range(4)])
+    # Central differences: truncation O(h²·f''') and round-off O(ε·f/h) both ≪ 1e-6 relative here.
+    np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-6 * np.max(np.abs(fd)))
+
+
+# --------------------------------------------------------------------------- end to end
+@pytest.fixture(scope="module")
+def identified(small_beam, vehicle):
+    """Data from a finer beam (24 elements) than the one identified (12 elements), 5 % noise, two passes."""
+    fine = vb.Beam.uniform(n_elements=24, **SMALL_BEAM)
+    le = small_beam.length / 12
+    truth = vb.zone_factors(fine, start=5 * le, end=7 * le, loss=0.3)
+    keys = jax.random.split(jax.random.PRNGKey(7), 2)
+    data = [inverse.synthetic_measurement(fine, vehicle, s, 1e-3, factors=truth, noise=0.05, key=k)
+            for s, k in zip((8.0, 12.0), keys)]
+    basis = inverse.DamageBasis.elements(small_beam)
+    return inverse.identify(small_beam, vehicle, data, dt=1e-3, basis=basis, n_starts=2, max_iter=80,
+                            regularisation=inverse.Regularisation(l2=4.0, tv=20.0), progress=False)
+
+
+def test_identification_locates_a_zone(identified):
+    zones = identified.zones(threshold=0.1)
+    assert len(zones) == 1
+    start, end, loss = zones[0]
+    le = identified.element_length
+    # Located to one element (1.775 m) of the true 5–7 element zone, severity to 10 points.
+    assert 4 * le - 1e-9 <= start <= 6 * le + 1e-9 and 6 * le - 1e-9 <= end <= 8 * le + 1e-9
+    assert loss == pytest.approx(0.3, abs=0.1)
+    assert np.all(np.diff(identified.history[np.isfinite(identified.history)]) <= 1e-9)
+    assert np.all(identified.lower <= identified.stiffness_factors)
+    assert np.all(identified.stiffness_factors <= identified.upper)
+    # Whitened residuals: χ² per datum near 1 when model and noise level fit (model error ≲ noise).
+    assert all(0.8 < c < 1.5 for c in identified.chi2_per_datum)
+
+
+def test_a_wrong_vehicle_mass_is_calibrated_and_the_zone_still_found(small_beam, vehicle):
+    import dataclasses
+
+    fine = vb.Beam.uniform(n_elements=24, **SMALL_BEAM)
+    le = small_beam.length / 12
+    truth = vb.zone_factors(fine, start=5 * le, end=7 * le, loss=0.3)
+    keys = jax.random.split(jax.random.PRNGKey(8), 2)
+    data = [inverse.synthetic_measurement(fine, vehicle, s, 1e-3, factors=truth, noise=0.05, key=k)
+            for s, k in zip((8.0, 12.0), keys)]
+    nominal = dataclasses.replace(vehicle, body_mass=vehicle.body_mass * 1.08)  # known to ±10 %
+    result = inverse.identify(small_beam, nominal, data, dt=1e-3, vehicle_estimate=("body_mass",), n_starts=2,
+                              max_iter=80, progress=False)
+    mass, rel_std = result.vehicle_estimates[0]["body_mass"]
+    # The body mass is what the bounce record pins down best: recovered to its (small) posterior std.
+    assert mass == pytest.approx(vehicle.body_mass, rel=max(3 * rel_std, 0.01))
+    zones = result.zones(threshold=0.1)
+    assert len(zones) == 1 and 4 * le - 1e-9 <= zones[0][0] and zones[0][1] <= 8 * le + 1e-9
+    assert all(c < 1.5 for c in result.chi2_per_datum)
