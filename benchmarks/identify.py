@@ -1,0 +1,190 @@
+"""Damage identification quality on the seed half-car bridge (the README's identification table).
+
+Data come from a finer model than the one identified (100 elements and
+dt = 0.5 ms for the data, 50 elements and 1 ms for identification): three
+passes at 8, 10 and 12 m/s, 5 % Gaussian noise (of each channel's RMS) on
+bounce and pitch, noise level estimated from the records; the misfit is in
+the time domain on the smooth road and over 0–8 Hz under a rough road
+(``--road-band``). Cases:
+
+* ``damaged``: a 30 % EI loss over 10.0–12.5 m, smooth road;
+* ``healthy``: no damage, smooth road;
+* ``road_known``: the damaged bridge under a class A road that is given;
+* ``road_unknown``: the same road, estimated jointly (``inverse.RoadEstimate``);
+* ``vehicle_off``: smooth road, the identification's vehicle masses and
+  stiffnesses off by up to ±10 %, estimated jointly;
+* ``coverage``: 20 random zones (location, length 1.5–4 m, loss 10–40 %):
+  how often the 90 % interval holds the true factor.
+
+A zone is *located* when its ends lie within ±1 m of the true ends; its
+severity is reported both as the run's peak loss and as the mean loss over
+the true zone's elements. Run: ``python benchmarks/identify.py --out DIR``
+(writes ``identify.md`` and one figure per case).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+import inverse  # noqa: E402
+import vbijax as vb  # noqa: E402
+
+BEAM = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, damping_ratio=0.03)
+VEHICLE = dict(
+    body_mass=12404.0, pitch_inertia=172160.0, front_axle_mass=725.4, rear_axle_mass=725.4,
+    front_suspension_stiffness=727812.0, rear_suspension_stiffness=1969034.0,
+    front_tyre_stiffness=1972900.0, rear_tyre_stiffness=4735000.0, front_distance=3.0, rear_distance=3.0,
+)
+SPEEDS = (8.0, 10.0, 12.0)
+ESTIMATED = ("body_mass", "pitch_inertia", "front_axle_mass", "rear_axle_mass", "front_suspension_stiffness",
+             "rear_suspension_stiffness", "front_tyre_stiffness", "rear_tyre_stiffness")
+
+
+def measurements(fine, vehicle, factors, road, key):
+    keys = jax.random.split(key, len(SPEEDS))
+    return [inverse.synthetic_measurement(fine, vehicle, s, 5e-4, factors=factors, road=road, noise=0.05, key=k)
+            for s, k in zip(SPEEDS, keys)]
+
+
+def score(result, model, zone):
+    """Metrics of one identification against the true zone (start, end, loss) or None."""
+    true = np.ones(model.n_elements) if zone is None else np.asarray(vb.zone_factors(model, *zone))
+    zones = result.zones()
+    x = result.element_centres
+    out = {"time_s": result.elapsed, "iterations": result.n_iterations, "converged": result.converged,
+           "chi2_per_datum": [round(c, 3) for c in result.chi2_per_datum], "zones": zones,
+           "coverage": float(np.mean(result.covers(true)))}
+    loss = result.loss
+    if zone is None:
+        out["ok"] = not zones
+        out["max_loss"] = float(loss.max())
+        return out
+    a, b, sev = zone
+    inside = (x > a) & (x < b)
+    near = [z for z in zones if z[1] > a - 1.0 and z[0] < b + 1.0]
+    out["located"] = len(near) == 1 and abs(near[0][0] - a) <= 1.0 and abs(near[0][1] - b) <= 1.0
+    out["peak_loss"] = near[0][2] if near else 0.0
+    out["mean_loss"] = float(loss[inside].mean())
+    # "Elsewhere": more than 1 m from the true zone.
+    far = (x < a - 1.0) | (x > b + 1.0)
+    out["max_loss_elsewhere"] = float(loss[far].max())
+    out["ok"] = bool(out["located"] and abs(out["mean_loss"] - sev) <= 0.05 and out["max_loss_elsewhere"] <= 0.05)
+    return out
+
+
+def run_case(name, fine, model, vehicle, zone, road, *, road_estimate=False, vehicle_off=None, key, outdir,
+             options=None):
+    truth = None if zone is None else vb.zone_factors(fine, *zone)
+    data = measurements(fine, vehicle, truth, road, key)
+    kwargs = dict(options or {})
+    ident_vehicle = vehicle
+    if vehicle_off is not None:
+        ident_vehicle = vb.HalfCar(**{**VEHICLE, **{k: VEHICLE[k] * f for k, f in vehicle_off.items()}})
+        kwargs["vehicle_estimate"] = ESTIMATED
+    ident_road = inverse.RoadEstimate(road_class="A") if road_estimate else road
+    result = inverse.identify(model, ident_vehicle, data, ident_road, dt=1e-3, progress=False, **kwargs)
+    out = score(result, model, zone)
+    if vehicle_off is not None:
+        est = result.vehicle_estimates[0]
+        out["vehicle_rel_error_nominal"] = max(abs(f - 1.0) / f for f in vehicle_off.values())
+        out["vehicle_rel_error_estimated"] = max(abs(est[k][0] / VEHICLE[k] - 1.0) for k in ESTIMATED)
+    if outdir is not None:
+        true_f = np.ones(model.n_elements) if zone is None else np.asarray(vb.zone_factors(model, *zone))
+        fig = inverse.plot_identification(result, true_f, title=name)
+        fig.savefig(outdir / f"identify_{name}.png", dpi=90)
+    print(name, json.dumps(out, default=float), flush=True)
+    return out
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=None, help="folder for identify.md and the figures")
+    parser.add_argument("--coverage-cases", type=int, default=20)
+    parser.add_argument("--only", nargs="*", default=None, help="case names to run")
+    parser.add_argument("--road-band", type=float, nargs=2, default=(0.0, 8.0), metavar=("F_LOW", "F_HIGH"),
+                        help="frequency band (Hz) of the misfit in the road cases (default 0–8 Hz: bridge mode 1 "
+                             "and the body modes, without the road-excited axle-hop resonances that the 1 ms model "
+                             "damps numerically more than the 0.5 ms data); 0 0 for the time domain")
+    parser.add_argument("--n-modes", type=int, default=24, help="bridge modes of the identification model (0: all)")
+    args = parser.parse_args(argv)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    fine = vb.Beam.uniform(n_elements=100, **BEAM)
+    model = vb.Beam.uniform(n_elements=50, **BEAM)
+    vehicle = vb.HalfCar(**VEHICLE)
+    road = vb.iso8608(jax.random.PRNGKey(2024), "A", length=BEAM["length"] + 14.0, start=-7.0)
+    zone = (10.0, 12.5, 0.3)
+    rng = np.random.default_rng(0)
+    off = {k: float(f) for k, f in zip(ESTIMATED, rng.choice([-1.0, 1.0], len(ESTIMATED))
+                                           * rng.uniform(0.05, 0.10, len(ESTIMATED)) + 1.0)}
+    cases = {
+        "damaged": dict(zone=zone, road=None),
+        "healthy": dict(zone=None, road=None),
+        "road_known": dict(zone=zone, road=road),
+        "road_unknown": dict(zone=zone, road=road, road_estimate=True),
+        "vehicle_off": dict(zone=zone, road=None, vehicle_off=off),
+    }
+    options = {"n_modes": args.n_modes or None}
+    results = {}
+    t0 = time.perf_counter()
+    for i, (name, spec) in enumerate(cases.items()):
+        if args.only and name not in args.only:
+            continue
+        extra = {}
+        if spec["road"] is not None and args.road_band[1] > 0:
+            extra = {"misfit": "frequency", "band": tuple(args.road_band)}
+        results[name] = run_case(name, fine, model, vehicle, key=jax.random.PRNGKey(100 + i), outdir=args.out,
+                                 options={**options, **extra}, **spec)
+    covers = []
+    if not args.only or "coverage" in args.only:
+        for j in range(args.coverage_cases):
+            length = rng.uniform(1.5, 4.0)
+            start = rng.uniform(1.0, BEAM["length"] - 1.0 - length)
+            z = (start, start + length, rng.uniform(0.1, 0.4))
+            r = run_case(f"coverage_{j:02d}", fine, model, vehicle, z, None, key=jax.random.PRNGKey(1000 + j),
+                         outdir=None, options=options)
+            covers.append(r["coverage"])
+        results["coverage"] = {"mean": float(np.mean(covers)), "per_case": covers}
+    lines = ["| case | reached | located (±1 m) | mean loss in zone | peak loss | max loss elsewhere | χ²/datum "
+             "| time (s) |", "|---|---|---|---|---|---|---|---|"]
+    for name, r in results.items():
+        if name == "coverage":
+            continue
+        if "located" in r:
+            lines.append(f"| {name} | {'yes' if r['ok'] else 'no'} | {'yes' if r['located'] else 'no'} | "
+                         f"{100 * r['mean_loss']:.1f} % (true 30 %) | {100 * r['peak_loss']:.1f} % | "
+                         f"{100 * r['max_loss_elsewhere']:.1f} % | {', '.join(f'{c:.2f}' for c in r['chi2_per_datum'])}"
+                         f" | {r['time_s']:.0f} |")
+        else:
+            lines.append(f"| {name} | {'yes' if r['ok'] else 'no'} | zones: {len(r['zones'])} | — | "
+                         f"{100 * r['max_loss']:.1f} % (max) | — | "
+                         f"{', '.join(f'{c:.2f}' for c in r['chi2_per_datum'])} | {r['time_s']:.0f} |")
+    if "vehicle_off" in results:
+        r = results["vehicle_off"]
+        lines.append(f"\nvehicle_off: largest parameter error {100 * r['vehicle_rel_error_nominal']:.1f} % nominal, "
+                     f"{100 * r['vehicle_rel_error_estimated']:.1f} % estimated.")
+    if covers:
+        lines.append(f"\n90 % interval coverage over {len(covers)} random zones: {100 * np.mean(covers):.1f} % of "
+                     f"elements (per case {min(covers) * 100:.0f}–{max(covers) * 100:.0f} %).")
+    lines.append(f"\nTotal {time.perf_counter() - t0:.0f} s.")
+    text = "\n".join(lines)
+    print(text)
+    if args.out is not None:
+        (args.out / "identify.md").write_text(text + "\n")
+        (args.out / "identify.json").write_text(json.dumps(results, default=float, indent=1))
+
+
+if __name__ == "__main__":
+    main()
