@@ -204,36 +204,10 @@ def test_objective_gradient_equals_central_differences(small_beam, vehicle, reco
 
 
 # --------------------------------------------------------------------------- end to end
-@pytest.fixture(scope="module")
-def identified(small_beam, vehicle):
-    """Data from a finer beam (24 elements) than the one identified (12 elements), 5 % noise, two passes."""
-    fine = vb.Beam.uniform(n_elements=24, **SMALL_BEAM)
-    le = small_beam.length / 12
-    truth = vb.zone_factors(fine, start=5 * le, end=7 * le, loss=0.3)
-    keys = jax.random.split(jax.random.PRNGKey(7), 2)
-    data = [inverse.synthetic_measurement(fine, vehicle, s, 1e-3, factors=truth, noise=0.05, key=k)
-            for s, k in zip((8.0, 12.0), keys)]
-    basis = inverse.DamageBasis.elements(small_beam)
-    return inverse.identify(small_beam, vehicle, data, dt=1e-3, basis=basis, n_starts=2, max_iter=80,
-                            regularisation=inverse.Regularisation(l2=4.0, tv=20.0), progress=False)
-
-
-def test_identification_locates_a_zone(identified):
-    zones = identified.zones(threshold=0.1)
-    assert len(zones) == 1
-    start, end, loss = zones[0]
-    le = identified.element_length
-    # Located to one element (1.775 m) of the true 5–7 element zone, severity to 10 points.
-    assert 4 * le - 1e-9 <= start <= 6 * le + 1e-9 and 6 * le - 1e-9 <= end <= 8 * le + 1e-9
-    assert loss == pytest.approx(0.3, abs=0.1)
-    assert np.all(np.diff(identified.history[np.isfinite(identified.history)]) <= 1e-9)
-    assert np.all(identified.lower <= identified.stiffness_factors)
-    assert np.all(identified.stiffness_factors <= identified.upper)
-    # Whitened residuals: χ² per datum near 1 when model and noise level fit (model error ≲ noise).
-    assert all(0.8 < c < 1.5 for c in identified.chi2_per_datum)
-
-
+# One identification (each costs ~30 s, mostly compilation): notebook 04 runs the plain path.
 def test_a_wrong_vehicle_mass_is_calibrated_and_the_zone_still_found(small_beam, vehicle):
+    """Data from a finer beam (24 elements) than the one identified (12), 5 % noise, two passes,
+    and a nominal body mass 8 % off, estimated jointly."""
     import dataclasses
 
     fine = vb.Beam.uniform(n_elements=24, **SMALL_BEAM)
@@ -243,11 +217,19 @@ def test_a_wrong_vehicle_mass_is_calibrated_and_the_zone_still_found(small_beam,
     data = [inverse.synthetic_measurement(fine, vehicle, s, 1e-3, factors=truth, noise=0.05, key=k)
             for s, k in zip((8.0, 12.0), keys)]
     nominal = dataclasses.replace(vehicle, body_mass=vehicle.body_mass * 1.08)  # known to ±10 %
-    result = inverse.identify(small_beam, nominal, data, dt=1e-3, vehicle_estimate=("body_mass",), n_starts=2,
-                              max_iter=80, progress=False)
+    result = inverse.identify(small_beam, nominal, data, dt=1e-3, vehicle_estimate=("body_mass",), n_starts=1,
+                              max_iter=60, progress=False)
     mass, rel_std = result.vehicle_estimates[0]["body_mass"]
     # The body mass is what the bounce record pins down best: recovered to its (small) posterior std.
     assert mass == pytest.approx(vehicle.body_mass, rel=max(3 * rel_std, 0.01))
     zones = result.zones(threshold=0.1)
-    assert len(zones) == 1 and 4 * le - 1e-9 <= zones[0][0] and zones[0][1] <= 8 * le + 1e-9
-    assert all(c < 1.5 for c in result.chi2_per_datum)
+    assert len(zones) == 1
+    start, end, loss = zones[0]
+    # Located to one element (1.775 m) of the true 5–7 element zone, severity to 10 points.
+    assert 4 * le - 1e-9 <= start <= 6 * le + 1e-9 and 6 * le - 1e-9 <= end <= 8 * le + 1e-9
+    assert loss == pytest.approx(0.3, abs=0.1)
+    finite = result.history[np.isfinite(result.history)]
+    assert np.all(np.diff(finite) <= 1e-9) and finite[-1] < finite[0]
+    assert np.all(result.lower <= result.stiffness_factors) and np.all(result.stiffness_factors <= result.upper)
+    # Whitened residuals: χ² per datum near 1 when model and noise level fit (model error ≲ noise).
+    assert all(0.8 < c < 1.5 for c in result.chi2_per_datum)
