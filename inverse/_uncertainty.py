@@ -24,7 +24,6 @@ of the data it keeps.
 from __future__ import annotations
 
 import dataclasses
-from functools import partial
 from statistics import NormalDist
 
 import jax

@@ -4,7 +4,6 @@ import numpy as np
 
 import vbijax as vb
 from closed_form import fryba_deflection, yang_sprung_mass_acceleration
-from conftest import QC_BEAM
 
 
 def test_moving_force_midspan_deflection_matches_fryba(qc_beam):

@@ -1,6 +1,5 @@
 """vb.sweep: agreement with simulate, chunking, resumable stores, sharding, bad input."""
 
-import os
 import signal
 import subprocess
 import sys

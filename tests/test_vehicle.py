@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import vbijax as vb
-from conftest import HC_VEHICLE
 
 
 def test_half_car_rigid_ground_modes(hc_vehicle):

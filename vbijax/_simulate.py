@@ -24,9 +24,9 @@ from . import _validate as v
 from ._beam import Beam, hermite, interpolate, locate
 from ._contact import LinearContact, solve_axle_forces
 from ._small import matvec
-from ._integrator import HHT, State, _AlphaMethod
+from ._integrator import HHT, _AlphaMethod
 from ._road import Profile
-from ._vehicle import LinearVehicle, MovingForce, MovingVehicle
+from ._vehicle import MovingForce, MovingVehicle
 
 
 def _block_diag(mats):
