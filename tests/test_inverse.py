@@ -214,10 +214,11 @@ def test_a_wrong_vehicle_mass_is_calibrated_and_the_zone_still_found(small_beam,
     le = small_beam.length / 12
     truth = vb.zone_factors(fine, start=5 * le, end=7 * le, loss=0.3)
     keys = jax.random.split(jax.random.PRNGKey(8), 2)
-    data = [inverse.synthetic_measurement(fine, vehicle, s, 1e-3, factors=truth, noise=0.05, key=k)
+    # dt = 2 ms for data and model: half the steps of the seed's 1 ms, same physics below ~50 Hz.
+    data = [inverse.synthetic_measurement(fine, vehicle, s, 2e-3, factors=truth, noise=0.05, key=k)
             for s, k in zip((8.0, 12.0), keys)]
     nominal = dataclasses.replace(vehicle, body_mass=vehicle.body_mass * 1.08)  # known to ±10 %
-    result = inverse.identify(small_beam, nominal, data, dt=1e-3, vehicle_estimate=("body_mass",), n_starts=1,
+    result = inverse.identify(small_beam, nominal, data, dt=2e-3, vehicle_estimate=("body_mass",), n_starts=1,
                               max_iter=60, progress=False)
     mass, rel_std = result.vehicle_estimates[0]["body_mass"]
     # The body mass is what the bounce record pins down best: recovered to its (small) posterior std.

@@ -59,6 +59,17 @@ def _check_output_path(path: Path, suffix: str) -> Path:
     return path
 
 
+def _write_npz(path: Path, meta: dict, arrays: dict) -> Path:
+    """Write ``arrays`` and the JSON ``meta`` atomically to the NPZ ``path``."""
+    try:
+        text = json.dumps(meta, allow_nan=False, ensure_ascii=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"metadata: must be JSON-serialisable without NaN/inf ({exc})") from None
+    # A 0-d unicode array: stored as plain bytes and read back without pickle.
+    _atomic_write(path, lambda fh: np.savez(fh, metadata=np.array(text), **arrays))
+    return path
+
+
 def _atomic_write(path: Path, write) -> None:
     """Write through a temporary file in the same folder, then rename: a failed write leaves no partial file."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -123,13 +134,7 @@ def save_result(path, result, scenario=None, *, points=None, metadata: dict | No
         "inputs": {} if scenario is None else scenario.inputs,
         "user": metadata or {},
     }
-    try:
-        text = json.dumps(meta, allow_nan=False, ensure_ascii=False)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"metadata: must be JSON-serialisable without NaN/inf ({exc})") from None
-    # A 0-d unicode array: stored as plain bytes and read back without pickle.
-    _atomic_write(path, lambda fh: np.savez(fh, metadata=np.array(text), **arrays))
-    return path
+    return _write_npz(path, meta, arrays)
 
 
 def _open(path, formats=(FORMAT,)) -> tuple[Path, dict, zipfile.ZipFile]:
@@ -421,12 +426,7 @@ def save_identification(path, identification, scenario=None, *, true_factors=Non
         "scenario_source": None if scenario is None else scenario.source,
         "data": data, "options": options or {}, "arrays": sorted(arrays),
     }
-    try:
-        text = json.dumps(meta, allow_nan=False, ensure_ascii=False)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"metadata: must be JSON-serialisable without NaN/inf ({exc})") from None
-    _atomic_write(path, lambda fh: np.savez(fh, metadata=np.array(text), **arrays))
-    return path
+    return _write_npz(path, meta, arrays)
 
 
 def file_format(path) -> str:
