@@ -8,6 +8,7 @@ Python traceback.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -31,64 +32,42 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _positive_float(unit: str):
-    def parse(text: str) -> float:
+def _option(convert, ok, not_parsed: str, out_of_range: str):
+    """An argparse ``type``: ``convert(text)`` that must satisfy ``ok``.
+
+    The messages are formatted with ``text`` (the option's text) and ``x``
+    (the converted value).
+    """
+
+    def parse(text: str):
         try:
-            x = float(text)
+            x = convert(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a number ({unit}), got {text!r}") from None
-        if not (x > 0 and x < float("inf")):
-            raise argparse.ArgumentTypeError(f"must be finite and > 0 ({unit}), got {text!r}")
+            raise argparse.ArgumentTypeError(not_parsed.format(text=text, x=None)) from None
+        if not ok(x):
+            raise argparse.ArgumentTypeError(out_of_range.format(text=text, x=x))
         return x
 
     return parse
 
 
-def _finite_float(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number (m), got {text!r}") from None
-    if x != x or x in (float("inf"), float("-inf")):
-        raise argparse.ArgumentTypeError(f"must be finite (m), got {text!r}")
-    return x
+def _positive_float(unit: str):
+    return _option(float, lambda x: 0 < x < math.inf, f"must be a number ({unit}), got {{text!r}}",
+                   f"must be finite and > 0 ({unit}), got {{text!r}}")
 
 
 def _int_at_least(lo: int):
-    def parse(text: str) -> int:
-        try:
-            n = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {text!r}") from None
-        if n < lo:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {lo}, got {n}")
-        return n
-
-    return parse
+    return _option(int, lambda n: n >= lo, f"must be an integer >= {lo}, got {{text!r}}",
+                   f"must be an integer >= {lo}, got {{x}}")
 
 
+_finite_float = _option(float, math.isfinite, "must be a number (m), got {text!r}", "must be finite (m), got {text!r}")
 _positive_int = _int_at_least(1)
 _nonnegative_int = _int_at_least(0)
-
-
-def _fraction(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number in (0, 1), got {text!r}") from None
-    if not 0.0 < x < 1.0:
-        raise argparse.ArgumentTypeError(f"must be a number in (0, 1), got {text!r}")
-    return x
-
-
-def _dpi(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer (dots per inch), got {text!r}") from None
-    if not 10 <= n <= 1200:
-        raise argparse.ArgumentTypeError(f"must be in [10, 1200] dots per inch, got {n}")
-    return n
+_fraction = _option(float, lambda x: 0.0 < x < 1.0, "must be a number in (0, 1), got {text!r}",
+                    "must be a number in (0, 1), got {text!r}")
+_dpi = _option(int, lambda n: 10 <= n <= 1200, "must be an integer (dots per inch), got {text!r}",
+               "must be in [10, 1200] dots per inch, got {x}")
 
 
 def _parser() -> argparse.ArgumentParser:

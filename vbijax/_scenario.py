@@ -723,18 +723,23 @@ def _read_toml(path: Path) -> dict:
     return data
 
 
+def _load(path, parse):
+    """Read the TOML file ``path`` and ``parse`` it; errors name the file."""
+    path = Path(path)
+    data = _read_toml(path)
+    try:
+        return parse(data, base_dir=path.parent, source=str(path))
+    except ScenarioError as exc:
+        raise ScenarioError(exc.key, exc.message, source=str(path)) from None
+
+
 def load_scenario(path) -> Scenario:
     """Read and validate a TOML scenario file (see ``docs/SCENARIO.md``).
 
     Relative file names inside it (``road.file``) are taken from the file's
     folder. Raises :class:`ScenarioError` naming the file and the key path.
     """
-    path = Path(path)
-    data = _read_toml(path)
-    try:
-        return parse_scenario(data, base_dir=path.parent, source=str(path))
-    except ScenarioError as exc:
-        raise ScenarioError(exc.key, exc.message, source=str(path)) from None
+    return _load(path, parse_scenario)
 
 
 def parse_scenario(data: Mapping, *, base_dir=None, source: str | None = None) -> Scenario:
@@ -1006,12 +1011,7 @@ class SweepPlan:
 def load_sweep_file(path) -> SweepPlan:
     """Read and validate a sweep file: a scenario file with a ``[sweep]`` table (see
     ``docs/SCENARIO.md``). Raises :class:`ScenarioError` naming the file and key path."""
-    path = Path(path)
-    data = _read_toml(path)
-    try:
-        return parse_sweep(data, base_dir=path.parent, source=str(path))
-    except ScenarioError as exc:
-        raise ScenarioError(exc.key, exc.message, source=str(path)) from None
+    return _load(path, parse_sweep)
 
 
 def _channel_width(name: str, n_vdof: int, n_axles: int, n_points: int) -> int:
