@@ -29,9 +29,10 @@ from ._result import Identification
 from ._optimise import flatten
 from ._uncertainty import gauss_newton, inverse_sqrt, laplace
 
-#: Default damage prior: each element's loss ~ N(0, 0.5²) (weak: a 30 % loss is 0.6 σ), plus a
+#: Default damage prior: each element's loss ~ N(0, 0.2²) (a 30 % loss is 1.5 σ of one element; the
+#: data of a zone's several elements outweigh it), plus a
 #: total-variation term that favours piecewise-constant fields (a zone is a run of equal losses).
-#: On the seed half-car with one unknown per element it fits three noisy passes to χ² ≈ 1.05
+#: On the seed half-car with one unknown per element it fits three noisy passes to χ² ≈ 1.05–1.12
 #: per datum, where ten quadratic B-splines leave χ² ≈ 7–26 (they cannot represent a 2.5 m zone).
 DEFAULT_REGULARISATION = Regularisation(l2=25.0, tv=20.0)
 
@@ -131,7 +132,7 @@ def identify(
     Damage parametrisation ``basis`` (default: one factor per element,
     :meth:`DamageBasis.elements`) with factors in ``bounds`` = (f_min, 1)
     (default (0.05, 1)); ``regularisation`` (default L2 towards healthy,
-    prior std 0.5 per element loss, and total variation 20, see
+    prior std 0.2 per element loss, and total variation 20, see
     ``DEFAULT_REGULARISATION``). Model: ``dt`` (s, default the records' step; records
     are resampled to it, coarser only), ``n_modes`` (default 24: a truncated
     modal basis, several times faster than all modes; with 12 modes the
