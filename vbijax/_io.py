@@ -77,6 +77,9 @@ def _atomic_write(path: Path, write) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             write(fh)
+            fh.flush()
+            # On disk before the rename: a store resumed after a crash trusts every file it finds.
+            os.fsync(fh.fileno())
         # mkstemp creates the file private (0600); give it the permissions of a plain open().
         umask = os.umask(0)
         os.umask(umask)

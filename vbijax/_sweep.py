@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 from functools import partial
 from pathlib import Path
 
@@ -29,6 +28,7 @@ from . import _validate as v
 from ._beam import Beam, interpolate
 from ._contact import LinearContact
 from ._integrator import HHT, _AlphaMethod
+from ._io import _atomic_write
 from ._road import Profile, RandomRoad
 from ._simulate import _check_beam, _check_dtype, integrate, prepare
 from ._small import matvec
@@ -128,21 +128,11 @@ def _leaf_bytes(tree) -> dict:
 
 
 def _atomic_savez(path: Path, **arrays) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    _atomic_write(path, lambda fh: np.savez(fh, **arrays))
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    _atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
 
 
 def _chunk_path(store: Path, i: int) -> Path:
