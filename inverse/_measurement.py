@@ -23,13 +23,6 @@ import numpy as np
 MIN_COVERAGE = 0.9
 
 
-def _describe(arr) -> str:
-    arr = np.asarray(arr, float)
-    if arr.ndim == 0:
-        return repr(float(arr))
-    return f"array of shape {arr.shape}"
-
-
 @partial(jax.tree_util.register_dataclass, data_fields=["vehicle_acceleration", "noise"],
          meta_fields=["speed", "dt", "channels", "noise_is_estimate"])
 @dataclasses.dataclass(frozen=True)

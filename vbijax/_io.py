@@ -140,6 +140,32 @@ def save_result(path, result, scenario=None, *, points=None, metadata: dict | No
     return _write_npz(path, meta, arrays)
 
 
+def _metadata(path: Path, npz, formats) -> dict:
+    """The checked JSON metadata entry of an open NPZ file."""
+    try:
+        meta_arr = npz["metadata"]
+    except KeyError:
+        raise ResultFileError(f"{path}: not a vbijax result file (no 'metadata' entry)") from None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise ResultFileError(f"{path}: metadata: unreadable ({exc})") from None
+    try:
+        if meta_arr.dtype.kind != "U" or meta_arr.ndim != 0:
+            raise ValueError("not a text entry")
+        meta = json.loads(str(meta_arr))
+        if not isinstance(meta, dict):
+            raise ValueError("not a JSON object")
+    except ValueError as exc:
+        raise ResultFileError(f"{path}: metadata: not a JSON object ({exc})") from None
+    if meta.get("format") not in formats:
+        want = " or ".join(repr(f) for f in formats)
+        raise ResultFileError(f"{path}: metadata.format: expected {want}, got {meta.get('format')!r}")
+    version = meta.get("format_version")
+    if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version <= FORMAT_VERSION:
+        raise ResultFileError(f"{path}: metadata.format_version: this vbijax reads 1 to {FORMAT_VERSION}, "
+                              f"got {version!r}")
+    return meta
+
+
 def _open(path, formats=(FORMAT,)) -> tuple[Path, dict, zipfile.ZipFile]:
     path = Path(path)
     if not path.exists():
@@ -159,31 +185,10 @@ def _open(path, formats=(FORMAT,)) -> tuple[Path, dict, zipfile.ZipFile]:
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ResultFileError(f"{path}: not a vbijax result file (cannot read it as NPZ: {exc})") from None
     try:
-        meta_arr = npz["metadata"]
-    except KeyError:
+        meta = _metadata(path, npz, formats)
+    except BaseException:
         npz.close()
-        raise ResultFileError(f"{path}: not a vbijax result file (no 'metadata' entry)") from None
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-        npz.close()
-        raise ResultFileError(f"{path}: metadata: unreadable ({exc})") from None
-    try:
-        if meta_arr.dtype.kind != "U" or meta_arr.ndim != 0:
-            raise ValueError("not a text entry")
-        meta = json.loads(str(meta_arr))
-        if not isinstance(meta, dict):
-            raise ValueError("not a JSON object")
-    except ValueError as exc:
-        npz.close()
-        raise ResultFileError(f"{path}: metadata: not a JSON object ({exc})") from None
-    if meta.get("format") not in formats:
-        npz.close()
-        want = " or ".join(repr(f) for f in formats)
-        raise ResultFileError(f"{path}: metadata.format: expected {want}, got {meta.get('format')!r}")
-    version = meta.get("format_version")
-    if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version <= FORMAT_VERSION:
-        npz.close()
-        raise ResultFileError(f"{path}: metadata.format_version: this vbijax reads 1 to {FORMAT_VERSION}, "
-                              f"got {version!r}")
+        raise
     return path, meta, npz
 
 
