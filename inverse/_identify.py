@@ -20,6 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import vbijax as vb
+from vbijax._simulate import _check_road_covers
+from vbijax._vehicle import exit_time, step_count
 
 from ._loss import Misfit, PassInfo, Problem, objective, pass_groups
 from ._measurement import Measurement
@@ -45,12 +47,7 @@ def _nuisance_objective(problem_and_damage, params):
 
 def crossing_time(beam_length: float, vehicle, speed: float) -> float:
     """Time (s) from the first axle at the left support to the last axle leaving the span."""
-    return (float(beam_length) + float(np.max(np.asarray(vehicle.offsets(), float)))) / float(speed)
-
-
-def _n_steps(duration: float, dt: float) -> int:
-    # As vbijax.simulate counts steps, so that record and model samples align.
-    return max(int(math.ceil(duration / dt - 1e-6)), 1)
+    return exit_time(float(beam_length), 0.0, float(speed), 0.0, np.asarray(vehicle.offsets(), float).tolist())
 
 
 def _vehicles_per_pass(vehicle, n: int) -> list:
@@ -83,13 +80,6 @@ def _distinct(items: list):
             uniq.append(v)
             index.append(len(uniq) - 1)
     return uniq, index
-
-
-def _check_road_covers(road: vb.Profile, lo: float, hi: float) -> None:
-    x = np.asarray(road.x, float)
-    if x[0] > lo + 1e-9 or x[-1] < hi - 1e-9:
-        raise ValueError(f"road: the profile covers [{x[0]:g}, {x[-1]:g}] m but the axles travel over "
-                         f"[{lo:g}, {hi:g}] m during the crossing; extend it")
 
 
 def identify(
@@ -197,7 +187,7 @@ def identify(
         except ValueError as err:
             raise ValueError(f"{where}.{err}") from None
         rec.check_covers(crossing, where=where)
-        steps = _n_steps(crossing, dt)
+        steps = step_count(crossing, dt)
         n = min(rec.n_samples, steps + 1)
         passes.append(PassInfo(m.speed, index[i], cols, n, steps * dt))
         records.append(np.asarray(rec.vehicle_acceleration[:n]))
@@ -237,7 +227,9 @@ def identify(
             raise ValueError(f"road: RoadEstimate stations [{stations[0]:g}, {stations[-1]:g}] m do not cover the "
                              f"crossing [{-max_offset:g}, {L + max_offset:g}] m")
     elif isinstance(road, vb.Profile):
-        _check_road_covers(road, -max_offset, L + max_offset)
+        # Over each pass's compared crossing (the model itself runs a group's longest one).
+        for m, v in zip(measurements, items):
+            _check_road_covers(road, beam, [vb.MovingVehicle(v, m.speed)], crossing_time(L, v, m.speed))
         known_road = road
     elif road is not None:
         raise ValueError(f"road: must be None (smooth), a vb.Profile or an inverse.RoadEstimate, "

@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._vehicle import axle_travel, exit_time, step_count
+
 #: Largest beam accepted: the modal analysis is a dense eigenproblem, O(n_elements³).
 MAX_ELEMENTS = 2000
 #: Largest ISO 8608 road: samples along x and spectral lines (the harmonic sum costs their product).
@@ -408,27 +410,19 @@ def _end_time(L: float, events) -> float:
     """Time (s) when the last axle leaves the span, as :func:`vbijax.simulate` computes it."""
     t_end = 0.0
     for key, start, speed, acc, offsets in events:
-        d = L - start + max(offsets)
-        if acc == 0.0:
-            t = d / speed
-        else:
-            disc = speed * speed + 2.0 * acc * d
-            if disc < 0:
-                raise ScenarioError(key, f"the vehicle stops before leaving the bridge (acceleration {acc:g} m/s^2, "
-                                         f"speed {speed:g} m/s); give a larger value or set duration")
-            t = (math.sqrt(disc) - speed) / acc
+        try:
+            t = exit_time(L, start, speed, acc, offsets)
+        except ValueError:
+            raise ScenarioError(key, f"the vehicle stops before leaving the bridge (acceleration {acc:g} m/s^2, "
+                                     f"speed {speed:g} m/s); give a larger value or set duration") from None
         t_end = max(t_end, t)
     return t_end
 
 
 def _travel(events, t_end: float) -> tuple[float, float]:
     """Range of x (m) that the axles cover over [0, t_end] (the road must cover it)."""
-    lo, hi = math.inf, -math.inf
-    for _, start, speed, acc, offsets in events:
-        te = min(t_end, -speed / acc) if acc < 0 else t_end
-        xf = start + speed * te + 0.5 * acc * te * te
-        lo, hi = min(lo, start - max(offsets)), max(hi, xf - min(offsets))
-    return lo, hi
+    ranges = [axle_travel(start, speed, acc, offsets, t_end) for _, start, speed, acc, offsets in events]
+    return min(r[0] for r in ranges), max(r[1] for r in ranges)
 
 
 def _road_config(data, travel, base_dir: Path | None) -> tuple[dict, tuple | None]:
@@ -785,7 +779,7 @@ def _parse(data: Mapping, base_dir, source, travel=None, check_memory=True) -> S
     dt = top.number("dt", 1e-3, gt=0, unit="s")
     duration = top.number("duration", None, gt=0, unit="s")
     t_end = duration if duration is not None else _end_time(L, events)
-    n_steps = max(math.ceil(t_end / dt - 1e-6), 1)
+    n_steps = step_count(t_end, dt)
     n_dof_beam = 2 * (beam_cfg["n_elements"] + 1)
     n_modes = top.integer("n_modes", None, ge=1, le=n_dof_beam)
     gravity = top.number("gravity", 9.81, gt=0, unit="m/s^2")

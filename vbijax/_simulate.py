@@ -26,7 +26,7 @@ from ._contact import LinearContact, solve_axle_forces
 from ._small import matvec
 from ._integrator import HHT, _AlphaMethod
 from ._road import Profile
-from ._vehicle import MovingForce, MovingVehicle
+from ._vehicle import MovingForce, MovingVehicle, axle_travel, exit_time, step_count
 
 
 def _block_diag(mats):
@@ -226,20 +226,8 @@ def _vehicles(vehicle, speed, acceleration, approach_length):
 
 def _end_time(beam, moving):
     """Time at which the last axle of the last vehicle leaves the span (concrete inputs)."""
-    L = float(beam.length)
-    t_end = 0.0
-    for mv in moving:
-        d = L - float(mv.start) + float(np.max(np.asarray(mv.vehicle.offsets(), float)))
-        s, a = float(mv.speed), float(mv.acceleration)
-        if a == 0.0:
-            t = d / s
-        else:
-            disc = s * s + 2.0 * a * d
-            if disc < 0:
-                raise ValueError(f"acceleration: the vehicle stops before leaving the bridge (acceleration={a:g} m/s²)")
-            t = (math.sqrt(disc) - s) / a
-        t_end = max(t_end, t)
-    return t_end
+    return max(exit_time(float(beam.length), float(mv.start), float(mv.speed), float(mv.acceleration),
+                         np.asarray(mv.vehicle.offsets(), float).tolist()) for mv in moving)
 
 
 def _drive(beam, moving, road, t):
@@ -467,7 +455,7 @@ def simulate(
     v.check_positive("duration", duration)
     if not v.is_concrete((duration, dt)):
         raise ValueError("duration/dt: must be concrete numbers (they fix the number of steps)")
-    n_steps = max(int(math.ceil(float(duration) / float(dt) - 1e-6)), 1)
+    n_steps = step_count(float(duration), float(dt))
     if road is not None and v.is_concrete((road.x, [(mv.speed, mv.start, mv.acceleration, mv.vehicle.offsets())
                                                     for mv in moving])):
         _check_road_covers(road, beam, moving, n_steps * float(dt))
@@ -500,14 +488,9 @@ def _check_beam(beam: Beam) -> None:
 
 
 def _check_road_covers(road, beam, moving, t_end):
-    lo, hi = math.inf, -math.inf
-    for mv in moving:
-        offs = np.asarray(mv.vehicle.offsets(), float)
-        s, a, x0 = float(mv.speed), float(mv.acceleration), float(mv.start)
-        t_stop = -s / a if a < 0 else math.inf
-        te = min(t_end, t_stop)
-        xf = x0 + s * te + 0.5 * a * te * te
-        lo, hi = min(lo, x0 - offs.max()), max(hi, xf - offs.min())
+    ranges = [axle_travel(float(mv.start), float(mv.speed), float(mv.acceleration),
+                          np.asarray(mv.vehicle.offsets(), float).tolist(), t_end) for mv in moving]
+    lo, hi = min(r[0] for r in ranges), max(r[1] for r in ranges)
     stations = np.asarray(road.x)  # NumPy: indexing a JAX array would stage an op inside jit
     r0, r1 = float(stations[0]), float(stations[-1])
     if lo < r0 - 1e-9 or hi > r1 + 1e-9:

@@ -332,3 +332,37 @@ class MovingVehicle:
 
     def __post_init__(self):
         v.validate_fields(self, {"speed": _pos, "start": v.check_finite, "acceleration": v.check_finite})
+
+
+# ---------------------------------------------------------------- kinematics
+# Plain numbers (no arrays, no tracing): shared by simulate, scenario files and
+# identification, which must agree on when a run ends and where the axles go.
+
+
+def exit_time(length: float, start: float, speed: float, acceleration: float, offsets) -> float:
+    """Time (s) at which the last axle of a vehicle leaves a span of ``length`` m.
+
+    First axle at ``start`` m at t = 0, moving at ``speed`` m/s with constant
+    ``acceleration`` m/s²; ``offsets`` (m) of the axles behind the first.
+    Raises ``ValueError`` when the vehicle stops before leaving.
+    """
+    d = length - start + max(offsets)
+    if acceleration == 0.0:
+        return d / speed
+    disc = speed * speed + 2.0 * acceleration * d
+    if disc < 0:
+        raise ValueError(f"acceleration: the vehicle stops before leaving the bridge "
+                         f"(acceleration={acceleration:g} m/s²)")
+    return (math.sqrt(disc) - speed) / acceleration
+
+
+def axle_travel(start: float, speed: float, acceleration: float, offsets, t_end: float) -> tuple[float, float]:
+    """Range of x (m) the axles of a vehicle cover over [0, ``t_end``] s (a road must cover it)."""
+    te = min(t_end, -speed / acceleration) if acceleration < 0 else t_end
+    xf = start + speed * te + 0.5 * acceleration * te * te
+    return start - max(offsets), xf - min(offsets)
+
+
+def step_count(duration: float, dt: float) -> int:
+    """Time steps of a run of ``duration`` s at ``dt`` s (at least one; a hair of round-off tolerated)."""
+    return max(int(math.ceil(duration / dt - 1e-6)), 1)
