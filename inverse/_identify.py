@@ -37,6 +37,8 @@ from ._uncertainty import gauss_newton, inverse_sqrt, laplace
 #: On the seed half-car with one unknown per element it fits three noisy passes to χ² ≈ 1.05–1.12
 #: per datum, where ten quadratic B-splines leave χ² ≈ 7–26 (they cannot represent a 2.5 m zone).
 DEFAULT_REGULARISATION = Regularisation(l2=25.0, tv=20.0)
+#: Bridge modes of the identification model (see ``n_modes`` in :func:`identify`).
+DEFAULT_N_MODES = 24
 
 
 def _nuisance_objective(problem_and_damage, params):
@@ -93,7 +95,7 @@ def identify(
     regularisation: Regularisation | None = None,
     vehicle_estimate=None,
     dt: float | None = None,
-    n_modes: int | None = 24,
+    n_modes: int | None | str = "auto",
     misfit: Misfit | str = "time",
     band=None,
     optimizer: Optimizer | str = "lbfgs",
@@ -124,7 +126,8 @@ def identify(
     (default (0.05, 1)); ``regularisation`` (default L2 towards healthy,
     prior std 0.2 per element loss, and total variation 20, see
     ``DEFAULT_REGULARISATION``). Model: ``dt`` (s, default the records' step; records
-    are resampled to it, coarser only), ``n_modes`` (default 24: a truncated
+    are resampled to it, coarser only), ``n_modes`` (default ``"auto"``: 24, or every
+    mode of a beam with fewer free DOFs; a truncated
     modal basis, several times faster than all modes; with 12 modes the
     truncation error of the static deflection near the supports is fitted
     by spurious losses of 20 % in the end elements, with 24 it stays near
@@ -170,6 +173,8 @@ def identify(
     dt = float(dt)
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: must be a finite number > 0 (s), got {dt!r}")
+    if n_modes == "auto":
+        n_modes = min(DEFAULT_N_MODES, int(beam.free_dofs.size))
     if n_modes is not None:
         vb._validate.check_int("n_modes", n_modes, 1)
         if n_modes > beam.free_dofs.size:

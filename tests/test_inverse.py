@@ -188,7 +188,8 @@ def test_objective_gradient_equals_central_differences(small_beam, vehicle, reco
     basis = inverse.DamageBasis.bsplines(small_beam, n_basis=4)
     info = inverse._loss.PassInfo(record.speed, 0, (0, 1), record.n_samples,
                                   (record.n_samples - 1) * record.dt)
-    p = inverse.Problem(beam=small_beam, vehicles=(vehicle,), road=None, records=(jnp.asarray(record.vehicle_acceleration),),
+    p = inverse.Problem(beam=small_beam, vehicles=(vehicle,), road=None,
+                        records=(jnp.asarray(record.vehicle_acceleration),),
                 sigmas=(jnp.asarray(record.noise),), basis=basis, vehicle_nominal=None, road_stations=None,
                 passes=(info,), groups=inverse._loss.pass_groups((info,), (vehicle,)),
                 misfit=inverse.Misfit("time"), regularisation=inverse.Regularisation(l2=1.0),
@@ -234,3 +235,13 @@ def test_a_wrong_vehicle_mass_is_calibrated_and_the_zone_still_found(small_beam,
     assert np.all(result.lower <= result.stiffness_factors) and np.all(result.stiffness_factors <= result.upper)
     # Whitened residuals: χ² per datum near 1 when model and noise level fit (model error ≲ noise).
     assert all(0.8 < c < 1.5 for c in result.chi2_per_datum)
+
+
+def test_default_modes_fit_a_beam_with_fewer_free_dofs(vehicle):
+    # 8 elements have 16 free DOFs, fewer than the default 24 modes: all of them are used.
+    beam = vb.Beam.uniform(n_elements=8, **SMALL_BEAM)
+    m = inverse.synthetic_measurement(beam, vehicle, 10.0, 2e-3, noise=0.0)
+    result = inverse.identify(beam, vehicle, [m], max_iter=2, n_starts=1, uncertainty=False, progress=False)
+    assert result.stiffness_factors.shape == (8,)
+    with pytest.raises(ValueError, match="n_modes: must be <= 16"):
+        inverse.identify(beam, vehicle, [m], n_modes=24)

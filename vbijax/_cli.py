@@ -137,7 +137,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="model time step in s; the record is resampled to it, coarser only (default: the "
                           "record's step)")
     ide.add_argument("--n-modes", type=_positive_int, metavar="N",
-                     help="bridge modes in the model (default: the scenario's n_modes, else 24)")
+                     help="bridge modes in the model (default: the scenario's n_modes, else 24, or all of "
+                          "a smaller beam)")
     ide.add_argument("--misfit", choices=("time", "frequency"), default="time",
                      help="compare time histories or amplitude spectra (default: time)")
     ide.add_argument("--band", type=_positive_float("Hz"), nargs=2, metavar=("LOW", "HIGH"),
@@ -331,7 +332,7 @@ def _identify(args) -> None:
     truth = np.asarray(beam.stiffness_factors, float)
     healthy = beam.with_stiffness_factors(np.ones(beam.n_elements))
     options = {
-        "dt": args.dt, "n_modes": args.n_modes or scenario.n_modes or 24, "misfit": args.misfit,
+        "dt": args.dt, "n_modes": args.n_modes or scenario.n_modes or "auto", "misfit": args.misfit,
         "band": list(args.band) if args.band else None, "optimizer": args.optimizer, "max_iter": args.max_iter,
         "n_starts": args.n_starts, "threshold": args.threshold, "level": args.level,
         "uncertainty": not args.no_uncertainty, "vehicle_estimate": args.estimate_vehicle, "speed": speed,
