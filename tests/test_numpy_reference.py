@@ -4,7 +4,8 @@ The NumPy code assembles the full coupled FE system (beam physical DOFs +
 half-car DOFs, tyre coupling rebuilt in K(t), C(t) every step) and solves it
 densely; vbijax integrates the bridge in modal coordinates with a per-step
 2 × 2 contact solve. Same physics and the same HHT-α scheme, so they agree to
-round-off.
+round-off (accelerations compared as the HHT variable, which the NumPy code
+reports).
 """
 
 import sys
@@ -34,7 +35,7 @@ def both():
     f = vb.zone_factors(beam, 10.0, 12.5, 0.3)
     road = vb.iso8608(jax.random.PRNGKey(0), "A", length=36.0, start=-7.0)
     res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=10.0, dt=1e-3, road=road,
-                      integrator=vb.HHT(alpha=-0.41421), duration=DURATION)
+                      integrator=vb.HHT(alpha=-0.41421), duration=DURATION, acceleration_output="algorithmic")
     n_steps = res.t.shape[0] - 1
     ref = simulate_numpy(np.asarray(f), 10.0, 1e-3, np.asarray(road.x), np.asarray(road.elevation),
                          alpha=-0.41421, n_steps=n_steps)

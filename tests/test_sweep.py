@@ -56,6 +56,24 @@ def test_sweep_matches_simulate(setup):
         assert np.all(np.isnan(out["vehicle_acceleration"][i, n:]))
 
 
+@pytest.mark.parametrize("contact", [vb.LinearContact(), vb.SmoothContact()])
+def test_shared_drive_sweep_matches_simulate(setup, contact):
+    # One speed and one road: the chunk shares contact elements, shape functions and road.
+    beam, veh, factors, _, _ = setup
+    road = ROAD.sample(jax.random.PRNGKey(3))
+    out = vb.sweep(beam, veh, factors[:4], speed=9.0, dt=2e-3, road=road, contact=contact, chunk_size=3,
+                   outputs=("vehicle_acceleration", "contact_force", "bridge_displacement"), bridge_points=(5.0,),
+                   progress=False)
+    for i in (0, 3):
+        res = vb.simulate(beam.with_stiffness_factors(factors[i]), veh, speed=9.0, dt=2e-3, road=road,
+                          contact=contact)
+        ref = np.asarray(res.vehicle_acceleration)
+        np.testing.assert_allclose(out["vehicle_acceleration"][i], ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+        np.testing.assert_allclose(out["contact_force"][i], res.contact_force, rtol=1e-10)
+        ref = np.asarray(res.bridge_displacement(np.array([5.0])))
+        np.testing.assert_allclose(out["bridge_displacement"][i], ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+
+
 _CRASH = textwrap.dedent("""
     import os, signal, sys
     import jax

@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 
 from . import _validate as v
-from ._small import matvec, solve_small
+from ._small import eye_like, matvec, solve_small
 
 
 @partial(jax.tree_util.register_dataclass, data_fields=[], meta_fields=[])
@@ -88,16 +88,17 @@ def solve_axle_forces(law, s0, sdot0, coupling, kappa_s, kappa_v, k, c, delta_s,
     Inside an implicit step the gap responds linearly to the forces,
     ``s = s0 − κ_s S P`` and ``ṡ = ṡ0 − κ_v S P``, with ``S = Gᵀ A⁻¹ G`` the
     (n_axles, n_axles) flexibility of the coupled system seen from the
-    contact points. This solves ``P = law(δ_s + s, ṡ)``: exactly in one linear
+    contact points (physical axes first, any batch axes last, as in
+    :mod:`vbijax._small`). This solves ``P = law(δ_s + s, ṡ)``: exactly in one linear
     solve for the linear law, by ``law.iterations`` Newton steps from
     ``guess`` for the smooth one. Returns ``(P, s, ṡ, residual)``.
     """
-    eye = jnp.eye(s0.shape[-1], dtype=s0.dtype)
+    eye = eye_like(coupling)
     if law.linear:
         d = k * kappa_s + c * kappa_v
         p = solve_small(eye + d[:, None] * coupling, law.force(delta_s + s0, sdot0, k, c))
         s, sdot = s0 - kappa_s * (matvec(coupling, p)), sdot0 - kappa_v * (matvec(coupling, p))
-        return p, s, sdot, jnp.zeros((), s0.dtype)
+        return p, s, sdot, jnp.zeros(s0.shape[1:], s0.dtype)
 
     def residual(p):
         s = s0 - kappa_s * (matvec(coupling, p))
@@ -111,5 +112,5 @@ def solve_axle_forces(law, s0, sdot0, coupling, kappa_s, kappa_v, k, c, delta_s,
 
     p = jax.lax.fori_loop(0, law.iterations, newton, guess)
     r, s, sdot = residual(p)
-    scale = jnp.maximum(jnp.max(jnp.abs(p)), 1.0)
-    return p, s, sdot, jnp.max(jnp.abs(r)) / scale
+    scale = jnp.maximum(jnp.max(jnp.abs(p), axis=0), 1.0)
+    return p, s, sdot, jnp.max(jnp.abs(r), axis=0) / scale

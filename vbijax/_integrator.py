@@ -10,6 +10,13 @@ Hilber–Hughes–Taylor (1977) α-method, in the sign convention of Abaqus
 where F holds the tyre forces, which depend on the state. ``α = 0`` is
 Newmark's method; :class:`Newmark` takes any (β, γ).
 
+For α < 0 the acceleration variable ``a₁`` satisfies the equation of motion
+at t₀ + (1 + α)Δt, not at t₁, and is only first-order accurate (Erlicher,
+Bonaventura & Bursi 2002). :func:`equilibrium_acceleration` gives the
+acceleration that satisfies equilibrium at t₁, ``M⁻¹(F₁ − C v₁ − K u₁)``,
+from the (second-order) u₁, v₁ and F₁: second-order accurate, and equal to
+``a₁`` for Newmark.
+
 An integrator is stateless: :meth:`factorise` computes once what is constant
 (the effective matrix ``A = M + (1 + α)(γΔt C + βΔt² K)``, diagonal for the
 bridge in modal coordinates, a small dense inverse for the vehicles);
@@ -130,6 +137,21 @@ class _AlphaMethod:
         return State(
             qp + ks * qdd, qdp + kv * qdd, qdd, yp + ks * ydd, ydp + kv * ydd, ydd, p, fq, fy, gap, res,
         )
+
+
+def equilibrium_acceleration(system, stepper: Stepper, state: State):
+    """Bridge modal and vehicle accelerations in equilibrium at the state's time.
+
+    ``q̈ = f_q − (α_R + β_R ω²) q̇ − ω² q`` and ``ÿ = M_v⁻¹ (f_y − C_v ẏ − K_v y)``
+    with the tyre forces of the same state (f_y net of the static loads,
+    which balance gravity). Axes as in the time loop (batch axes last).
+    Returns ``(q̈, ÿ)``.
+    """
+    qdd = state.fq - system.bridge_damping * state.qd - system.bridge_stiffness * state.q
+    if not system.n_vehicle_dof:
+        return qdd, state.ydd
+    rhs = state.fy - matvec(system.vehicle_damping, state.yd) - matvec(system.vehicle_stiffness, state.y)
+    return qdd, matvec(stepper.mass_inv_vehicle, rhs)
 
 
 @partial(jax.tree_util.register_dataclass, data_fields=[], meta_fields=["alpha"])

@@ -23,8 +23,8 @@ import numpy as np
 from . import _validate as v
 from ._beam import Beam, hermite, interpolate, locate
 from ._contact import LinearContact, solve_axle_forces
-from ._small import matvec
-from ._integrator import HHT, _AlphaMethod
+from ._small import matvec, rpad, transpose
+from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
 from ._road import Profile
 from ._vehicle import MovingForce, MovingVehicle, axle_travel, exit_time, step_count
 
@@ -82,18 +82,29 @@ class CoupledSystem:
 
     @property
     def static_vehicle_force(self):
-        return self.contact_matrix.T @ self.static_load
+        return matvec(transpose(self.contact_matrix), self.static_load)
 
     def contact_modes(self, drive):
-        """(n_axles, n_modes): mode-shape values at each contact point (zero off the span)."""
+        """(n_axles, n_modes, *batch): mode-shape values at each contact point (zero off the span).
+
+        Arrays follow :mod:`vbijax._small` (batch axes last). The drive's
+        element indices are either shared by the batch, ``(n_axles,)``, or
+        one per scenario, ``(n_axles, *batch)``.
+        """
         elem, shape = drive["element"], drive["shape"]
-        rows = self.mode_shapes[2 * elem[:, None] + jnp.arange(4)[None, :]]  # (m, 4, n)
-        return jnp.sum(shape[:, :, None] * rows, axis=1)
+        idx = 2 * elem[:, None] + jnp.arange(4).reshape((1, 4) + (1,) * (elem.ndim - 1))  # (m, 4, *batch?)
+        if idx.ndim == 2:
+            rows = self.mode_shapes[idx]  # (m, 4, n, *batch): whole slabs when shared
+        else:
+            flat = idx.reshape((-1, 1) + idx.shape[2:])
+            rows = jnp.take_along_axis(self.mode_shapes, flat, axis=0).reshape(idx.shape[:2] + self.mode_shapes.shape[1:])
+        return jnp.sum(rpad(shape[:, :, None], rows.ndim) * rows, axis=1)
 
     def gap(self, phi_c, drive, q, qd, y, yd):
         """Gap change s = w + r − L y at each axle and its rate."""
-        return (drive["road"] + jnp.sum(phi_c * q, axis=-1) - matvec(self.contact_matrix, y),
-                drive["road_rate"] + jnp.sum(phi_c * qd, axis=-1) - matvec(self.contact_matrix, yd))
+        lmat = self.contact_matrix
+        return (rpad(drive["road"], y.ndim) + matvec(phi_c, q) - matvec(lmat, y),
+                rpad(drive["road_rate"], y.ndim) + matvec(phi_c, qd) - matvec(lmat, yd))
 
     def axle_forces(self, gap, rate):
         p = self.law.force(self.static_compression + gap, rate, self.tyre_stiffness, self.tyre_damping)
@@ -101,11 +112,11 @@ class CoupledSystem:
 
     def generalised_forces(self, phi_c, p):
         """Tyre forces on the bridge modes (total) and on the vehicle DOFs (net of static)."""
-        return -jnp.sum(phi_c * p[:, None], axis=0), matvec(self.contact_matrix.T, p - self.static_load)
+        return -jnp.sum(phi_c * p[:, None], axis=0), matvec(transpose(self.contact_matrix), p - self.static_load)
 
     def solve_forces(self, phi_c, stepper, gap0, rate0, kappa_s, kappa_v, guess):
         """Tyre forces of the step; ``gap0``/``rate0`` are those with P = 0 added."""
-        s_mat = jnp.sum(phi_c[:, None, :] * (phi_c * stepper.inv_bridge)[None, :, :], axis=-1)
+        s_mat = jnp.sum(phi_c[:, None] * (phi_c * stepper.inv_bridge[None])[None], axis=2)
         if self.n_vehicle_dof:
             s_mat = s_mat + stepper.flex_vehicle
         solved, forced = np.asarray(self.solved, int), np.asarray(self.forced, int)
@@ -115,7 +126,7 @@ class CoupledSystem:
             gap0 = gap0 - kappa_s * matvec(s_mat[:, forced], pf)
             rate0 = rate0 - kappa_v * matvec(s_mat[:, forced], pf)
         if not solved.size:
-            return p, gap0, jnp.zeros((), gap0.dtype)
+            return p, gap0, jnp.zeros(gap0.shape[1:], gap0.dtype)
         ps, gs, _, res = solve_axle_forces(
             self.law, gap0[solved], rate0[solved], s_mat[np.ix_(solved, solved)], kappa_s, kappa_v,
             self.tyre_stiffness[solved], self.tyre_damping[solved], self.static_compression[solved], guess[solved],
@@ -146,6 +157,8 @@ class Result:
     modal coordinates with ``mode_shapes`` (n_dof, n_modes) and
     ``modal_stiffness`` ω² (n_modes,) 1/s²;
     ``contact_residual`` (n_t,) relative residual of the contact solve.
+    Accelerations are in equilibrium at each output time unless
+    ``simulate(..., acceleration_output="algorithmic")``.
     """
 
     t: jax.Array
@@ -369,13 +382,27 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
     return jax.tree_util.tree_map(lambda a0, a: jnp.concatenate([a0[None], a], axis=0), emit(state0), hist)
 
 
-@partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every"))
+ACCELERATION_OUTPUTS = ("equilibrium", "algorithmic")
+
+
+def check_acceleration_output(value) -> str:
+    if value not in ACCELERATION_OUTPUTS:
+        raise ValueError(f"acceleration_output: must be one of {ACCELERATION_OUTPUTS}, got {value!r}")
+    return value
+
+
+@partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
+                                   "acceleration_output"))
 def _run(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes, dtype=None,
-         checkpoint_every=None) -> Result:
+         checkpoint_every=None, acceleration_output="equilibrium") -> Result:
     system, stepper, state0, rest, t, x, drive = prepare(
         beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
         dtype=dtype)
     hist = integrate(integrator, system, stepper, state0, rest, lambda s: s, checkpoint_every)
+    if acceleration_output == "equilibrium":
+        # Over the whole history after the loop: no per-step cost.
+        qdd, ydd = jax.vmap(lambda st: equilibrium_acceleration(system, stepper, st))(hist)
+        hist = hist._replace(qdd=qdd, ydd=ydd)
     names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())
     t, x, road_elev = _cast((t, x, drive["road"]), hist.q.dtype)
     return Result(
@@ -405,6 +432,7 @@ def simulate(
     gravity=9.81,
     dtype=None,
     checkpoint_every: int | None = None,
+    acceleration_output: str = "equilibrium",
 ) -> Result:
     """Simulate vehicles crossing a beam; returns a :class:`Result`.
 
@@ -423,6 +451,11 @@ def simulate(
     on the seed cases, see ``tests/test_precision.py``).
     ``checkpoint_every``: block length (steps) of the reverse-mode
     checkpointing, default √n_steps; ``0`` stores every step.
+    ``acceleration_output``: ``"equilibrium"`` (default) reports the
+    accelerations in equilibrium at each output time, ``M⁻¹(F − C v − K u)``,
+    second-order accurate in Δt; ``"algorithmic"`` the HHT acceleration
+    variable (what Abaqus reports), which for α < 0 satisfies the equation
+    of motion at t + αΔt and is first order. They coincide for Newmark.
 
     At t = 0 the vehicles are at rest in static equilibrium on the road, the
     bridge undeformed. Works under ``jit``, ``vmap`` and ``grad``; computes in
@@ -462,9 +495,10 @@ def simulate(
     dtype = _check_dtype(dtype)
     if checkpoint_every is not None:
         v.check_int("checkpoint_every", checkpoint_every, 0)
+    check_acceleration_output(acceleration_output)
     return _run(beam, moving, road, contact, v.as_float(dt), v.as_float(gravity),
                 integrator=integrator, n_steps=n_steps, n_modes=n_modes, dtype=dtype,
-                checkpoint_every=checkpoint_every)
+                checkpoint_every=checkpoint_every, acceleration_output=acceleration_output)
 
 
 def _check_dtype(dtype):

@@ -27,10 +27,10 @@ import numpy as np
 from . import _validate as v
 from ._beam import Beam, interpolate
 from ._contact import LinearContact
-from ._integrator import HHT, _AlphaMethod
+from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
 from ._io import _atomic_write
 from ._road import Profile, RandomRoad
-from ._simulate import _check_beam, _check_dtype, integrate, prepare
+from ._simulate import _check_beam, _check_dtype, check_acceleration_output, integrate, prepare
 from ._small import matvec
 from ._vehicle import MovingVehicle
 
@@ -52,11 +52,11 @@ CHANNELS = {
 }
 
 
-def _emitter(outputs, system, shapes_mid, shapes_pts):
-    def modal(q, shapes):
-        return jnp.sum(shapes * q, axis=-1)
-
+def _emitter(outputs, system, stepper, shapes_mid, shapes_pts, acceleration_output):
     def emit(s):
+        if acceleration_output == "equilibrium":
+            qdd, ydd = equilibrium_acceleration(system, stepper, s)
+            s = s._replace(qdd=qdd, ydd=ydd)
         out = {}
         for name in outputs:
             if name == "vehicle_acceleration":
@@ -72,23 +72,30 @@ def _emitter(outputs, system, shapes_mid, shapes_pts):
             else:
                 field, where = name.split("_")
                 q = {"acceleration": s.qdd, "velocity": s.qd, "displacement": s.q}[where]
-                out[name] = modal(q, shapes_mid)[0] if field == "midspan" else modal(q, shapes_pts)
+                out[name] = matvec(shapes_mid, q)[0] if field == "midspan" else matvec(shapes_pts, q)
         return out
 
     return emit
 
 
 @partial(jax.jit, static_argnames=("integrator", "road_spec", "n_steps", "n_modes", "dtype", "outputs",
-                                   "checkpoint_every"))
+                                   "checkpoint_every", "acceleration_output", "shared_drive"))
 def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors, speeds, vparams, keys, *,
-               integrator, road_spec, n_steps, n_modes, dtype, outputs, checkpoint_every):
+               integrator, road_spec, n_steps, n_modes, dtype, outputs, checkpoint_every,
+               acceleration_output, shared_drive):
     """A chunk of crossings → dict of requested channels, (chunk, n_steps + 1, …) each.
 
-    Module-level and jitted on its static configuration, so that every chunk
-    and every later sweep of the same shapes reuses one compilation.
+    The set-up (modes, factorisation, start state) runs per scenario under
+    ``vmap``; then every array moves its scenario axis last and one time
+    loop steps the whole chunk (see :mod:`vbijax._small`), each operation an
+    elementwise loop over scenarios. With ``shared_drive`` (one speed, one
+    road, the same axle spacing for all) the contact elements, shape
+    functions and road are computed once for the chunk. Module-level and
+    jitted on its static configuration, so that every chunk and every later
+    sweep of the same shapes reuses one compilation.
     """
 
-    def one(f, speed, vp, key):
+    def setup(f, speed, vp, key):
         b = dataclasses.replace(beam, stiffness_factors=f)
         veh = dataclasses.replace(vehicle, **vp) if vp else vehicle
         prof = road_spec.sample(key) if road_spec is not None else road
@@ -98,10 +105,18 @@ def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors
             dtype=dtype)
         pts = jnp.concatenate([jnp.atleast_1d(b.length / 2), points])
         shapes = interpolate(system.mode_shapes, pts, b.length, b.n_elements).astype(system.mode_shapes.dtype)
-        emit = _emitter(outputs, system, shapes[:1], shapes[1:])
-        return integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
+        return (system, stepper, state0, shapes), rest
 
-    return jax.vmap(one)(factors, speeds, vparams, keys)
+    per = None if shared_drive else 0
+    (system, stepper, state0, shapes), rest = jax.vmap(
+        setup, in_axes=(0, per, 0, per), out_axes=(0, per))(factors, speeds, vparams, keys)
+    system, stepper, state0, shapes = jax.tree_util.tree_map(
+        lambda a: jnp.moveaxis(a, 0, -1), (system, stepper, state0, shapes))
+    if not shared_drive:
+        rest = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), rest)  # (n_t, …, chunk)
+    emit = _emitter(outputs, system, stepper, shapes[:1], shapes[1:], acceleration_output)
+    hist = integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
+    return jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, -1, 0), hist)
 
 
 def _as_batch(name, value, n, shape=()):
@@ -185,6 +200,7 @@ def sweep(
     progress: bool = True,
     devices=None,
     checkpoint_every: int | None = None,
+    acceleration_output: str = "equilibrium",
 ) -> dict:
     """Run a batch of crossings; returns ``{channel: (n_scenarios, n_t, …)}`` plus ``t`` and ``n_samples``.
 
@@ -202,6 +218,7 @@ def sweep(
     ``chunk_size`` scenarios per ``vmap`` call (memory ∝ chunk_size); a
     chunk is padded up to a multiple of the device count and the padding
     dropped. ``store``: directory for a resumable run (see module docs).
+    ``acceleration_output`` as in :func:`~vbijax.simulate`.
     """
     v.require_x64("sweep")
     if not isinstance(beam, Beam):
@@ -255,6 +272,7 @@ def sweep(
     integrator = HHT() if integrator is None else integrator
     contact = LinearContact() if contact is None else contact
     dtype = _check_dtype(dtype)
+    check_acceleration_output(acceleration_output)
 
     # Run length: the longest crossing; each scenario's own sample count.
     offsets = np.asarray(batched_vehicle.offsets(), dtype=float)
@@ -285,6 +303,7 @@ def sweep(
         "dtype": dtype or "float64", "outputs": outputs, "bridge_points": points.tolist(),
         "approach_length": float(approach_length), "chunk_size": padded_chunk, "n_steps": n_steps,
         "checkpoint_every": checkpoint_every, "vehicle_params": sorted(vparams),
+        "acceleration_output": acceleration_output,
     }
     inputs = {"stiffness_factors": factors, "speed": speeds, "road_keys": keys, "n_samples": n_samples,
               **{f"vehicle_params.{k}": a for k, a in vparams.items()}}
@@ -301,7 +320,10 @@ def sweep(
               v.as_float(dt), v.as_float(gravity), jnp.asarray(points))
     static_kw = dict(integrator=integrator, road_spec=road if isinstance(road, RandomRoad) else None,
                      n_steps=n_steps, n_modes=n_modes, dtype=dtype, outputs=outputs,
-                     checkpoint_every=checkpoint_every)
+                     checkpoint_every=checkpoint_every, acceleration_output=acceleration_output)
+    # One drive (contact elements, shape functions, road) for every scenario when they share it.
+    shared_drive = bool(np.all(speeds == speeds[0]) and not isinstance(road, RandomRoad) and offsets.ndim == 1)
+    static_kw["shared_drive"] = shared_drive
     t_grid = float(dt) * np.arange(n_steps + 1)
 
     mine = [i for i in range(n_chunks) if i % n_proc == proc]
@@ -313,9 +335,10 @@ def sweep(
             continue
         lo, hi = i * padded_chunk, min((i + 1) * padded_chunk, n)
         idx = np.minimum(np.arange(lo, lo + padded_chunk), n - 1)  # pad with the last scenario
-        args = (factors[idx], speeds[idx], {k: a[idx] for k, a in vparams.items()}, keys[idx])
-        args = jax.device_put(args, batch_sharding)
-        out = jax.device_get(_run_chunk(*shared, *args, **static_kw))
+        args = jax.device_put((factors[idx], {k: a[idx] for k, a in vparams.items()}), batch_sharding)
+        speed_i, keys_i = (speeds[0], keys[0]) if shared_drive else jax.device_put((speeds[idx], keys[idx]),
+                                                                                   batch_sharding)
+        out = jax.device_get(_run_chunk(*shared, args[0], speed_i, args[1], keys_i, **static_kw))
         out = {k: np.array(a[: hi - lo]) for k, a in out.items()}
         for a in out.values():
             _mask_after_end(a, n_samples[lo:hi])
