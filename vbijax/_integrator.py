@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 
 from . import _validate as v
-from ._small import matvec
+from ._small import matvec, rpad
 
 
 class State(NamedTuple):
@@ -144,14 +144,18 @@ def equilibrium_acceleration(system, stepper: Stepper, state: State):
 
     ``q̈ = f_q − (α_R + β_R ω²) q̇ − ω² q`` and ``ÿ = M_v⁻¹ (f_y − C_v ẏ − K_v y)``
     with the tyre forces of the same state (f_y net of the static loads,
-    which balance gravity). Axes as in the time loop (batch axes last).
+    which balance gravity). Axes as in the time loop (batch axes last; a
+    system without them serves the whole batch).
     Returns ``(q̈, ÿ)``.
     """
-    qdd = state.fq - system.bridge_damping * state.qd - system.bridge_stiffness * state.q
+    n = state.q.ndim  # the system may be shared by a batch of states: pad its trailing axes
+    qdd = state.fq - rpad(system.bridge_damping, n) * state.qd - rpad(system.bridge_stiffness, n) * state.q
     if not system.n_vehicle_dof:
         return qdd, state.ydd
-    rhs = state.fy - matvec(system.vehicle_damping, state.yd) - matvec(system.vehicle_stiffness, state.y)
-    return qdd, matvec(stepper.mass_inv_vehicle, rhs)
+    m = state.y.ndim + 1
+    rhs = (state.fy - matvec(rpad(system.vehicle_damping, m), state.yd)
+           - matvec(rpad(system.vehicle_stiffness, m), state.y))
+    return qdd, matvec(rpad(stepper.mass_inv_vehicle, m), rhs)
 
 
 @partial(jax.tree_util.register_dataclass, data_fields=[], meta_fields=["alpha"])

@@ -120,6 +120,12 @@ class CoupledSystem:
         if self.n_vehicle_dof:
             s_mat = s_mat + stepper.flex_vehicle
         solved, forced = np.asarray(self.solved, int), np.asarray(self.forced, int)
+        if not forced.size:
+            # Every axle follows the contact law: no index gathers or scatters in the step.
+            p, gap, _, res = solve_axle_forces(
+                self.law, gap0, rate0, s_mat, kappa_s, kappa_v, self.tyre_stiffness, self.tyre_damping,
+                self.static_compression, guess)
+            return p, gap, res
         p = self.static_load
         if forced.size:
             pf = self.static_load[forced]
@@ -401,7 +407,9 @@ def _run(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_mod
     hist = integrate(integrator, system, stepper, state0, rest, lambda s: s, checkpoint_every)
     if acceleration_output == "equilibrium":
         # Over the whole history after the loop: no per-step cost.
-        qdd, ydd = jax.vmap(lambda st: equilibrium_acceleration(system, stepper, st))(hist)
+        # Time as a trailing batch axis: the loop's own layout, elementwise over steps.
+        qdd, ydd = equilibrium_acceleration(system, stepper, jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), hist))
+        qdd, ydd = jnp.moveaxis(qdd, -1, 0), jnp.moveaxis(ydd, -1, 0)
         hist = hist._replace(qdd=qdd, ydd=ydd)
     names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())
     t, x, road_elev = _cast((t, x, drive["road"]), hist.q.dtype)

@@ -199,7 +199,7 @@ def sweep(
     store=None,
     progress: bool = True,
     devices=None,
-    checkpoint_every: int | None = None,
+    checkpoint_every: int | None = 0,
     acceleration_output: str = "equilibrium",
 ) -> dict:
     """Run a batch of crossings; returns ``{channel: (n_scenarios, n_t, …)}`` plus ``t`` and ``n_samples``.
@@ -215,9 +215,12 @@ def sweep(
     samples after a scenario's own end (last axle off the span) are NaN and
     ``n_samples`` (n_scenarios,) gives each one's count.
 
-    ``chunk_size`` scenarios per ``vmap`` call (memory ∝ chunk_size); a
-    chunk is padded up to a multiple of the device count and the padding
-    dropped. ``store``: directory for a resumable run (see module docs).
+    ``chunk_size`` scenarios per call (memory ∝ chunk_size; 128–512 keep a
+    step's working set in a 2 MB L2 cache with 12 modes); a chunk is padded
+    up to a multiple of the device count and the padding dropped.
+    ``checkpoint_every`` as in :func:`~vbijax.simulate`, default 0 (one
+    plain scan: a sweep is forward-only, and the blocks of the reverse-mode
+    checkpointing cost ~20 % of a forward step). ``store``: directory for a resumable run (see module docs).
     ``acceleration_output`` as in :func:`~vbijax.simulate`.
     """
     v.require_x64("sweep")
