@@ -404,13 +404,16 @@ def _run(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_mod
     system, stepper, state0, rest, t, x, drive = prepare(
         beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
         dtype=dtype)
-    hist = integrate(integrator, system, stepper, state0, rest, lambda s: s, checkpoint_every)
-    if acceleration_output == "equilibrium":
-        # Over the whole history after the loop: no per-step cost.
-        # Time as a trailing batch axis: the loop's own layout, elementwise over steps.
-        qdd, ydd = equilibrium_acceleration(system, stepper, jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), hist))
-        qdd, ydd = jnp.moveaxis(qdd, -1, 0), jnp.moveaxis(ydd, -1, 0)
-        hist = hist._replace(qdd=qdd, ydd=ydd)
+
+    def emit(s):
+        if acceleration_output == "algorithmic":
+            return s
+        # Inside the loop, so that a caller who keeps only accelerations stores
+        # no displacement or force histories to compute them afterwards.
+        qdd, ydd = equilibrium_acceleration(system, stepper, s)
+        return s._replace(qdd=qdd, ydd=ydd)
+
+    hist = integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
     names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())
     t, x, road_elev = _cast((t, x, drive["road"]), hist.q.dtype)
     return Result(

@@ -78,6 +78,10 @@ def _emitter(outputs, system, stepper, shapes_mid, shapes_pts, acceleration_outp
     return emit
 
 
+#: Largest modal basis stepped with the scenario axis last (see ``_run_chunk``).
+TRAILING_MAX_MODES = 32
+
+
 @partial(jax.jit, static_argnames=("integrator", "road_spec", "n_steps", "n_modes", "dtype", "outputs",
                                    "checkpoint_every", "acceleration_output", "shared_drive"))
 def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors, speeds, vparams, keys, *,
@@ -86,9 +90,11 @@ def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors
     """A chunk of crossings → dict of requested channels, (chunk, n_steps + 1, …) each.
 
     The set-up (modes, factorisation, start state) runs per scenario under
-    ``vmap``; then every array moves its scenario axis last and one time
-    loop steps the whole chunk (see :mod:`vbijax._small`), each operation an
-    elementwise loop over scenarios. With ``shared_drive`` (one speed, one
+    ``vmap``; then, for up to :data:`TRAILING_MAX_MODES` bridge modes, every
+    array moves its scenario axis last and one time loop steps the whole
+    chunk (see :mod:`vbijax._small`), each operation an elementwise loop over
+    scenarios; with more modes the loop itself is vmapped (measured faster
+    there: the scenario-last working set no longer fits the cache). With ``shared_drive`` (one speed, one
     road, the same axle spacing for all) the contact elements, shape
     functions and road are computed once for the chunk. Module-level and
     jitted on its static configuration, so that every chunk and every later
@@ -107,15 +113,20 @@ def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors
         shapes = interpolate(system.mode_shapes, pts, b.length, b.n_elements).astype(system.mode_shapes.dtype)
         return (system, stepper, state0, shapes), rest
 
+    def loop(system, stepper, state0, shapes, rest):
+        emit = _emitter(outputs, system, stepper, shapes[:1], shapes[1:], acceleration_output)
+        return integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
+
     per = None if shared_drive else 0
     (system, stepper, state0, shapes), rest = jax.vmap(
         setup, in_axes=(0, per, 0, per), out_axes=(0, per))(factors, speeds, vparams, keys)
+    if system.bridge_stiffness.shape[-1] > TRAILING_MAX_MODES:
+        return jax.vmap(loop, in_axes=(0, 0, 0, 0, per))(system, stepper, state0, shapes, rest)
     system, stepper, state0, shapes = jax.tree_util.tree_map(
         lambda a: jnp.moveaxis(a, 0, -1), (system, stepper, state0, shapes))
     if not shared_drive:
         rest = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), rest)  # (n_t, …, chunk)
-    emit = _emitter(outputs, system, stepper, shapes[:1], shapes[1:], acceleration_output)
-    hist = integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
+    hist = loop(system, stepper, state0, shapes, rest)
     return jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, -1, 0), hist)
 
 
@@ -324,8 +335,11 @@ def sweep(
     static_kw = dict(integrator=integrator, road_spec=road if isinstance(road, RandomRoad) else None,
                      n_steps=n_steps, n_modes=n_modes, dtype=dtype, outputs=outputs,
                      checkpoint_every=checkpoint_every, acceleration_output=acceleration_output)
-    # One drive (contact elements, shape functions, road) for every scenario when they share it.
-    shared_drive = bool(np.all(speeds == speeds[0]) and not isinstance(road, RandomRoad) and offsets.ndim == 1)
+    # One drive (contact elements, shape functions, road) for every scenario when they share it and
+    # the scenario axis goes last (vmapped, a gather from shared indices was measured 2× slower).
+    n_basis = beam.free_dofs.size if n_modes is None else n_modes
+    shared_drive = bool(np.all(speeds == speeds[0]) and not isinstance(road, RandomRoad) and offsets.ndim == 1
+                        and n_basis <= TRAILING_MAX_MODES)
     static_kw["shared_drive"] = shared_drive
     t_grid = float(dt) * np.arange(n_steps + 1)
 
