@@ -148,7 +148,7 @@ def main(argv=None):
         results[name] = run_case(name, fine, model, vehicle, key=jax.random.PRNGKey(100 + i), outdir=args.out,
                                  options={**options, **extra}, **spec)
     covers = []
-    if not args.only or "coverage" in args.only:
+    if args.coverage_cases and (not args.only or "coverage" in args.only):
         for j in range(args.coverage_cases):
             length = rng.uniform(1.5, 4.0)
             start = rng.uniform(1.0, BEAM["length"] - 1.0 - length)
