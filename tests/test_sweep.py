@@ -74,6 +74,24 @@ def test_shared_drive_sweep_matches_simulate(setup, contact):
         np.testing.assert_allclose(out["bridge_displacement"][i], ref, rtol=0, atol=1e-9 * np.abs(ref).max())
 
 
+def test_vmapped_loop_for_large_bases_matches_simulate(setup, monkeypatch):
+    # Above TRAILING_MAX_MODES the loop is vmapped (scenario axis first); n_modes=9 is used by no
+    # other test here, so the patched limit is read by a fresh trace.
+    from vbijax import _sweep
+
+    monkeypatch.setattr(_sweep, "TRAILING_MAX_MODES", 4)
+    beam, veh, factors, _, _ = setup
+    road = ROAD.sample(jax.random.PRNGKey(4))
+    out = vb.sweep(beam, veh, factors[:3], speed=10.0, dt=2e-3, road=road, n_modes=9, chunk_size=2,
+                   outputs=("vehicle_acceleration", "midspan_acceleration"), progress=False)
+    for i in (0, 2):
+        res = vb.simulate(beam.with_stiffness_factors(factors[i]), veh, speed=10.0, dt=2e-3, road=road, n_modes=9)
+        for got, ref in ((out["vehicle_acceleration"][i], res.vehicle_acceleration),
+                         (out["midspan_acceleration"][i], res.bridge_acceleration(SMALL["length"] / 2))):
+            ref = np.asarray(ref)
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+
+
 _CRASH = textwrap.dedent("""
     import os, signal, sys
     import jax

@@ -127,10 +127,9 @@ class CoupledSystem:
                 self.static_compression, guess)
             return p, gap, res
         p = self.static_load
-        if forced.size:
-            pf = self.static_load[forced]
-            gap0 = gap0 - kappa_s * matvec(s_mat[:, forced], pf)
-            rate0 = rate0 - kappa_v * matvec(s_mat[:, forced], pf)
+        pf = self.static_load[forced]
+        gap0 = gap0 - kappa_s * matvec(s_mat[:, forced], pf)
+        rate0 = rate0 - kappa_v * matvec(s_mat[:, forced], pf)
         if not solved.size:
             return p, gap0, jnp.zeros(gap0.shape[1:], gap0.dtype)
         ps, gs, _, res = solve_axle_forces(

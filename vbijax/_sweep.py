@@ -93,9 +93,10 @@ def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors
     ``vmap``; then, for up to :data:`TRAILING_MAX_MODES` bridge modes, every
     array moves its scenario axis last and one time loop steps the whole
     chunk (see :mod:`vbijax._small`), each operation an elementwise loop over
-    scenarios; with more modes the loop itself is vmapped (measured faster
-    there: the scenario-last working set no longer fits the cache). With ``shared_drive`` (one speed, one
-    road, the same axle spacing for all) the contact elements, shape
+    scenarios. With more modes the loop itself is vmapped with a drive per
+    scenario (measured 85 against 47 crossings/s scenario-last with a shared
+    drive, all 99 modes of the seed beam). With ``shared_drive`` (one speed,
+    one road, the same axle spacing for all) the contact elements, shape
     functions and road are computed once for the chunk. Module-level and
     jitted on its static configuration, so that every chunk and every later
     sweep of the same shapes reuses one compilation.
@@ -231,7 +232,8 @@ def sweep(
     up to a multiple of the device count and the padding dropped.
     ``checkpoint_every`` as in :func:`~vbijax.simulate`, default 0 (one
     plain scan: a sweep is forward-only, and the blocks of the reverse-mode
-    checkpointing cost ~20 % of a forward step). ``store``: directory for a resumable run (see module docs).
+    checkpointing cost ~20 % of a forward step). ``store``: directory for a
+    resumable run (see module docs).
     ``acceleration_output`` as in :func:`~vbijax.simulate`.
     """
     v.require_x64("sweep")
