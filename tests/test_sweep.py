@@ -199,6 +199,8 @@ def test_bad_input(setup):
         vb.sweep(beam, veh, factors, vehicle_params={"body_mass": -masses}, **kw)
     with pytest.raises(ValueError, match=r"road: covers"):
         vb.sweep(beam, veh, factors, road=vb.RandomRoad("A", length=10.0), **kw)
+    with pytest.raises(ValueError, match="acceleration_output: must be one of"):
+        vb.sweep(beam, veh, factors, acceleration_output="HHT", **kw)
 
 
 def test_gradient_memory_is_bounded_by_checkpointing():
