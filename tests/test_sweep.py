@@ -75,8 +75,7 @@ def test_shared_drive_sweep_matches_simulate(setup, contact):
 
 
 def test_vmapped_loop_for_large_bases_matches_simulate(setup, monkeypatch):
-    # Above TRAILING_MAX_MODES the loop is vmapped (scenario axis first); n_modes=9 is used by no
-    # other test here, so the patched limit is read by a fresh trace.
+    # Above TRAILING_MAX_MODES the loop is vmapped (scenario axis first).
     from vbijax import _sweep
 
     monkeypatch.setattr(_sweep, "TRAILING_MAX_MODES", 4)

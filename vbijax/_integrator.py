@@ -139,23 +139,22 @@ class _AlphaMethod:
         )
 
 
-def equilibrium_acceleration(system, stepper: Stepper, state: State):
-    """Bridge modal and vehicle accelerations in equilibrium at the state's time.
+def equilibrium_acceleration(system, stepper: Stepper, state: State) -> State:
+    """``state`` with its bridge modal and vehicle accelerations replaced by those in equilibrium.
 
     ``q̈ = f_q − (α_R + β_R ω²) q̇ − ω² q`` and ``ÿ = M_v⁻¹ (f_y − C_v ẏ − K_v y)``
     with the tyre forces of the same state (f_y net of the static loads,
     which balance gravity). Axes as in the time loop (batch axes last; a
     system without them serves the whole batch).
-    Returns ``(q̈, ÿ)``.
     """
     n = state.q.ndim  # the system may be shared by a batch of states: pad its trailing axes
     qdd = state.fq - rpad(system.bridge_damping, n) * state.qd - rpad(system.bridge_stiffness, n) * state.q
     if not system.n_vehicle_dof:
-        return qdd, state.ydd
+        return state._replace(qdd=qdd)
     m = state.y.ndim + 1
     rhs = (state.fy - matvec(rpad(system.vehicle_damping, m), state.yd)
            - matvec(rpad(system.vehicle_stiffness, m), state.y))
-    return qdd, matvec(rpad(stepper.mass_inv_vehicle, m), rhs)
+    return state._replace(qdd=qdd, ydd=matvec(rpad(stepper.mass_inv_vehicle, m), rhs))
 
 
 @partial(jax.tree_util.register_dataclass, data_fields=[], meta_fields=["alpha"])

@@ -405,12 +405,9 @@ def _run(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_mod
         dtype=dtype)
 
     def emit(s):
-        if acceleration_output == "algorithmic":
-            return s
         # Inside the loop, so that a caller who keeps only accelerations stores
         # no displacement or force histories to compute them afterwards.
-        qdd, ydd = equilibrium_acceleration(system, stepper, s)
-        return s._replace(qdd=qdd, ydd=ydd)
+        return s if acceleration_output == "algorithmic" else equilibrium_acceleration(system, stepper, s)
 
     hist = integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
     names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())

@@ -55,8 +55,7 @@ CHANNELS = {
 def _emitter(outputs, system, stepper, shapes_mid, shapes_pts, acceleration_output):
     def emit(s):
         if acceleration_output == "equilibrium":
-            qdd, ydd = equilibrium_acceleration(system, stepper, s)
-            s = s._replace(qdd=qdd, ydd=ydd)
+            s = equilibrium_acceleration(system, stepper, s)
         out = {}
         for name in outputs:
             if name == "vehicle_acceleration":
@@ -83,17 +82,18 @@ TRAILING_MAX_MODES = 32
 
 
 @partial(jax.jit, static_argnames=("integrator", "road_spec", "n_steps", "n_modes", "dtype", "outputs",
-                                   "checkpoint_every", "acceleration_output", "shared_drive"))
+                                   "checkpoint_every", "acceleration_output", "scenario_last",
+                                   "shared_drive"))
 def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors, speeds, vparams, keys, *,
                integrator, road_spec, n_steps, n_modes, dtype, outputs, checkpoint_every,
-               acceleration_output, shared_drive):
+               acceleration_output, scenario_last, shared_drive):
     """A chunk of crossings → dict of requested channels, (chunk, n_steps + 1, …) each.
 
     The set-up (modes, factorisation, start state) runs per scenario under
-    ``vmap``; then, for up to :data:`TRAILING_MAX_MODES` bridge modes, every
-    array moves its scenario axis last and one time loop steps the whole
-    chunk (see :mod:`vbijax._small`), each operation an elementwise loop over
-    scenarios. With more modes the loop itself is vmapped with a drive per
+    ``vmap``; then, with ``scenario_last`` (up to :data:`TRAILING_MAX_MODES`
+    bridge modes, decided by :func:`sweep`), every array moves its scenario
+    axis last and one time loop steps the whole chunk (see
+    :mod:`vbijax._small`), each operation an elementwise loop over scenarios. With more modes the loop itself is vmapped with a drive per
     scenario (measured 85 against 47 crossings/s scenario-last with a shared
     drive, all 99 modes of the seed beam). With ``shared_drive`` (one speed,
     one road, the same axle spacing for all) the contact elements, shape
@@ -121,7 +121,7 @@ def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors
     per = None if shared_drive else 0
     (system, stepper, state0, shapes), rest = jax.vmap(
         setup, in_axes=(0, per, 0, per), out_axes=(0, per))(factors, speeds, vparams, keys)
-    if system.bridge_stiffness.shape[-1] > TRAILING_MAX_MODES:
+    if not scenario_last:
         return jax.vmap(loop, in_axes=(0, 0, 0, 0, per))(system, stepper, state0, shapes, rest)
     system, stepper, state0, shapes = jax.tree_util.tree_map(
         lambda a: jnp.moveaxis(a, 0, -1), (system, stepper, state0, shapes))
@@ -339,10 +339,10 @@ def sweep(
                      checkpoint_every=checkpoint_every, acceleration_output=acceleration_output)
     # One drive (contact elements, shape functions, road) for every scenario when they share it and
     # the scenario axis goes last (vmapped, a gather from shared indices was measured 2× slower).
-    n_basis = beam.free_dofs.size if n_modes is None else n_modes
-    shared_drive = bool(np.all(speeds == speeds[0]) and not isinstance(road, RandomRoad) and offsets.ndim == 1
-                        and n_basis <= TRAILING_MAX_MODES)
-    static_kw["shared_drive"] = shared_drive
+    scenario_last = (beam.free_dofs.size if n_modes is None else n_modes) <= TRAILING_MAX_MODES
+    shared_drive = bool(scenario_last and np.all(speeds == speeds[0]) and not isinstance(road, RandomRoad)
+                        and offsets.ndim == 1)
+    static_kw.update(scenario_last=scenario_last, shared_drive=shared_drive)
     t_grid = float(dt) * np.arange(n_steps + 1)
 
     mine = [i for i in range(n_chunks) if i % n_proc == proc]
