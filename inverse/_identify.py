@@ -27,16 +27,21 @@ from ._loss import Misfit, PassInfo, Problem, objective, pass_groups
 from ._measurement import Measurement
 from ._optimise import Optimizer, minimise
 from ._parametrisation import DamageBasis, Regularisation, _check_bounds
-from ._result import Identification
 from ._optimise import flatten
+from ._result import Identification, find_zones
 from ._uncertainty import gauss_newton, inverse_sqrt, laplace
 
 #: Default damage prior: each element's loss ~ N(0, 0.2²) (a 30 % loss is 1.5 σ of one element; the
 #: data of a zone's several elements outweigh it), plus a
-#: total-variation term that favours piecewise-constant fields (a zone is a run of equal losses).
-#: On the seed half-car with one unknown per element it fits three noisy passes to χ² ≈ 1.05–1.12
-#: per datum, where ten quadratic B-splines leave χ² ≈ 7–26 (they cannot represent a 2.5 m zone).
-DEFAULT_REGULARISATION = Regularisation(l2=25.0, tv=20.0)
+#: total-variation term that favours piecewise-constant fields (a zone is a run of equal losses),
+#: plus a sparsity weight of 50 per unit loss (an exponential prior, mean loss 2 %): with the road
+#: unknown, a 30 % loss over 2.5 m and a 9 % loss over the whole span fit the 0–8 Hz data of the
+#: seed benchmark equally well (½χ² 99.8 against 101.1, the road re-fitted to each), and without
+#: it the L2 and TV terms prefer the uniform softening; with it the zone is found. The refit of
+#: :func:`identify` then lifts the weight on the zone. On the seed half-car with one unknown per
+#: element it fits three noisy passes to χ² ≈ 1.05–1.12 per datum, where ten quadratic B-splines
+#: leave χ² ≈ 7–26 (they cannot represent a 2.5 m zone).
+DEFAULT_REGULARISATION = Regularisation(l2=25.0, tv=20.0, l1=50.0)
 #: Bridge modes of the identification model (see ``n_modes`` in :func:`identify`).
 DEFAULT_N_MODES = 24
 
@@ -45,6 +50,30 @@ def _nuisance_objective(problem_and_damage, params):
     """The objective with the damage held at the given free variables (calibration stage)."""
     problem, damage = problem_and_damage
     return objective(problem, {**params, "damage": damage})
+
+
+#: Elements added on each side of a found zone before its refit (the sparse fit tends to
+#: concentrate a zone's loss on its core).
+REFIT_MARGIN = 2
+
+
+def _released_elements(problem: Problem, free: dict, threshold: float):
+    """Elements of the zones found at ``free`` (each widened by :data:`REFIT_MARGIN` elements), or ``None``.
+
+    ``None`` when the regularisation has no sparsity weight or no element's
+    loss exceeds ``threshold``: there is nothing to refit.
+    """
+    if problem.sparsity is None or not np.any(np.asarray(problem.sparsity) > 0):
+        return None
+    factors = np.asarray(problem.factors(problem.natural_from_free(free)))
+    n = factors.size
+    zones = find_zones(factors, float(n), threshold)  # on a unit element length: ends are element indices
+    if not zones:
+        return None
+    out = np.zeros(n, bool)
+    for a, b, _ in zones:
+        out[max(int(round(a)) - REFIT_MARGIN, 0): min(int(round(b)) + REFIT_MARGIN, n)] = True
+    return out
 
 
 def crossing_time(beam_length: float, vehicle, speed: float) -> float:
@@ -108,6 +137,7 @@ def identify(
     integrator=None,
     contact=None,
     calibrate: bool = True,
+    refit: bool = True,
     progress: bool = True,
 ) -> Identification:
     """Identify the stiffness factors of ``beam`` from measured vehicle accelerations.
@@ -124,7 +154,7 @@ def identify(
     Damage parametrisation ``basis`` (default: one factor per element,
     :meth:`DamageBasis.elements`) with factors in ``bounds`` = (f_min, 1)
     (default (0.05, 1)); ``regularisation`` (default L2 towards healthy,
-    prior std 0.2 per element loss, and total variation 20, see
+    prior std 0.2 per element loss, total variation 20 and sparsity 50, see
     ``DEFAULT_REGULARISATION``). Model: ``dt`` (s, default the records' step; records
     are resampled to it, coarser only), ``n_modes`` (default ``"auto"``: 24, or every
     mode of a beam with fewer free DOFs; a truncated
@@ -140,6 +170,14 @@ def identify(
     ``uncertainty``: compute the Laplace intervals of ``level``.
     ``calibrate``: with vehicle or road unknowns, first fit them alone with
     the bridge held healthy, then everything jointly from there.
+    ``refit``: when the regularisation has a sparsity weight ``l1`` (the
+    default does), fit once more from the optimum with that weight removed
+    on the zones found (each widened by two elements): the sparse fit
+    locates, the refit sizes the losses without the prior's shrinkage
+    (a relaxed, two-stage estimate; the weight stays elsewhere, and the
+    intervals are those of the refit). The refit's iterations follow the
+    first fit's in ``result.history``; where it starts, the objective may
+    step up once (released elements start again from a 1 % loss).
 
     Returns an :class:`~inverse.Identification`.
     """
@@ -273,6 +311,7 @@ def identify(
         groups=pass_groups(passes, uniq), misfit=misfit,
         regularisation=regularisation, vehicle_estimate=vehicle_estimate, road_estimate=road_estimate, dt=dt,
         n_modes=n_modes, integrator=integrator, contact=contact,
+        sparsity=jnp.asarray(regularisation.sparsity(beam.n_elements)),
     )
 
     # ------------------------------------------------------------ starts
@@ -306,6 +345,31 @@ def identify(
 
     best = int(np.argmin(np.where(np.isfinite(trace.values), trace.values, np.inf)))
     free = jax.tree_util.tree_map(lambda a: a[best], trace.params)
+    history, value = trace.history[:, best], float(trace.values[best])
+    converged, n_iter = bool(trace.converged[best]), int(trace.iterations[best])
+    if refit:
+        released = _released_elements(problem, free, threshold)
+        if released is not None:
+            # Relaxed fit: the sparsity prior located the zones; their sizes come from
+            # the data without its shrinkage (the weight stays on elsewhere). Every start
+            # goes on from its optimum: same shapes, same compiled step.
+            weights = np.asarray(problem.sparsity).copy()
+            weights[released] = 0.0
+            problem = dataclasses.replace(problem, sparsity=jnp.asarray(weights))
+            restart = trace.params
+            if basis.kind == "elements":
+                # Released elements at ~zero loss sit where the softplus is flat: lift them
+                # to the 1 % start loss, so that the zone can widen if the data want it.
+                z0 = basis.initial(0.01)
+                restart = {**restart, "damage": jnp.where(jnp.asarray(released), jnp.maximum(restart["damage"], z0),
+                                                          restart["damage"])}
+            again = minimise(objective, problem, restart, optimizer, precondition=(x_ref, c),
+                             progress=progress, desc="refit")
+            best = int(np.argmin(np.where(np.isfinite(again.values), again.values, np.inf)))
+            free = jax.tree_util.tree_map(lambda a: a[best], again.params)
+            history = np.concatenate([trace.history[:, best], again.history[1:, best]])
+            value, converged = float(again.values[best]), bool(again.converged[best])
+            n_iter = int(trace.iterations[best] + again.iterations[best])
     nat = problem.natural_from_free(free)
     factors = np.asarray(problem.factors(nat))
     blocks = problem.residual_blocks(nat)
@@ -338,9 +402,9 @@ def identify(
 
     return Identification(
         stiffness_factors=factors, std=std, lower=lower, upper=upper, level=level,
-        history=trace.history[:, best], start_histories=trace.history, objective=float(trace.values[best]),
+        history=history, start_histories=trace.history, objective=value,
         vehicles=tuple(vehicles_out[i] for i in index), vehicle_estimates=tuple(estimates), road=road_out,
         road_std=road_std, noise=noise, chi2_per_datum=chi2, element_length=L / beam.n_elements,
-        threshold=threshold, converged=bool(trace.converged[best]), n_iterations=int(trace.iterations[best]),
+        threshold=threshold, converged=converged, n_iterations=n_iter,
         elapsed=time.perf_counter() - t0, params=jax.tree_util.tree_map(np.asarray, nat), posterior=post,
     )

@@ -102,7 +102,8 @@ class PassInfo(NamedTuple):
 
 @partial(
     jax.tree_util.register_dataclass,
-    data_fields=["beam", "vehicles", "road", "records", "sigmas", "basis", "vehicle_nominal", "road_stations"],
+    data_fields=["beam", "vehicles", "road", "records", "sigmas", "basis", "vehicle_nominal", "road_stations",
+                 "sparsity"],
     meta_fields=["passes", "groups", "misfit", "regularisation", "vehicle_estimate", "road_estimate", "dt",
                  "n_modes", "integrator", "contact"],
 )
@@ -115,7 +116,10 @@ class Problem:
     ``records[i]`` (n_i, n_ch_i) measured accelerations on the model grid;
     ``sigmas[i]`` (n_ch_i,) their noise standard deviations; ``basis``;
     ``vehicle_nominal`` (n_vehicles, n_names) nominal values of the estimated
-    fields or ``None``; ``road_stations`` (n_road,) m or ``None``. Static:
+    fields or ``None``; ``road_stations`` (n_road,) m or ``None``;
+    ``sparsity`` (n_elements,) the ``l1`` weights of the regularisation per
+    element (``None``: its own), a leaf so that a refit changes them without
+    recompiling. Static:
     ``passes`` (:class:`PassInfo`), ``groups`` (passes simulated together,
     see :meth:`simulate`), ``misfit``, ``regularisation``, the estimate specs,
     model ``dt`` (s), ``n_modes``, integrator and contact law.
@@ -139,6 +143,7 @@ class Problem:
     n_modes: int | None
     integrator: object
     contact: object
+    sparsity: object = None
 
     # --------------------------------------------------------- unknowns
     def natural_from_free(self, params: dict) -> dict:
@@ -211,7 +216,7 @@ class Problem:
 
     def penalty(self, nat: dict):
         """Regularisation and priors (scalar), in units of ½χ²."""
-        out = self.regularisation.penalty(self.factors(nat))
+        out = self.regularisation.penalty(self.factors(nat), self.sparsity)
         for key in ("vehicle", "road"):
             if key in nat:
                 out = out + 0.5 * jnp.sum(nat[key] ** 2)

@@ -212,7 +212,13 @@ class Regularisation:
     """Optional penalties on the stiffness factors, added to ½χ².
 
     ``l2``: ``½·l2·Σ_e (1 − f_e)²`` — a Gaussian prior towards healthy with
-    standard deviation ``1/√l2`` per element's loss. ``tv``: smoothed total
+    standard deviation ``1/√l2`` per element's loss. ``l1``: ``l1·Σ_e (1 − f_e)``
+    — an exponential prior on each element's loss (losses are ≥ 0) with mean
+    ``1/l1``: it favours sparse damage, a few elements with a large loss over
+    many with a small one, which is what tells a local zone from a uniform
+    softening that an unknown road can mimic equally well. A scalar, or a
+    tuple with one weight per element (:func:`~inverse.identify` uses that to
+    refit found zones without it). ``tv``: smoothed total
     variation ``tv·Σ_e (√((f_{e+1} − f_e)² + ε²) − ε)`` with ``ε =
     tv_smoothing``, favouring piecewise-constant fields (sharp zones).
     Dimensionless, in units of the objective (½χ²).
@@ -221,19 +227,40 @@ class Regularisation:
     l2: float = 0.0
     tv: float = 0.0
     tv_smoothing: float = 1e-3
+    l1: float | tuple = 0.0
 
     def __post_init__(self):
         for name in ("l2", "tv"):
             x = getattr(self, name)
             if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0):
                 raise ValueError(f"Regularisation.{name}: must be a finite number >= 0, got {x!r}")
+        w = self.l1
+        if isinstance(w, (list, tuple, np.ndarray)):
+            w = tuple(float(a) for a in np.asarray(w, float).ravel())
+            if not w or not all(math.isfinite(a) and a >= 0 for a in w):
+                raise ValueError(f"Regularisation.l1: per-element weights must be finite numbers >= 0, got {self.l1!r}")
+            object.__setattr__(self, "l1", w)  # a tuple: hashable, the objective's static configuration
+        elif not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
+            raise ValueError(f"Regularisation.l1: must be a finite number >= 0 or one per element, got {w!r}")
         e = self.tv_smoothing
         if not (isinstance(e, (int, float)) and math.isfinite(e) and e > 0):
             raise ValueError(f"Regularisation.tv_smoothing: must be a finite number > 0, got {e!r}")
 
-    def penalty(self, factors):
-        """The penalty (scalar) of stiffness factors (n_elements,)."""
-        out = 0.5 * self.l2 * jnp.sum((1.0 - factors) ** 2)
+    def sparsity(self, n_elements: int) -> np.ndarray:
+        """(n_elements,) the ``l1`` weight of each element."""
+        w = np.asarray(self.l1, float)
+        if w.ndim and w.size != n_elements:
+            raise ValueError(f"Regularisation.l1: {w.size} weights for {n_elements} elements")
+        return np.broadcast_to(w, (n_elements,)).copy()
+
+    def penalty(self, factors, sparsity=None):
+        """The penalty (scalar) of stiffness factors (n_elements,).
+
+        ``sparsity`` (n_elements,), optional, replaces the ``l1`` weights (an
+        array, so that the objective can change them without recompiling).
+        """
+        w = self.sparsity(factors.shape[-1]) if sparsity is None else sparsity
+        out = 0.5 * self.l2 * jnp.sum((1.0 - factors) ** 2) + jnp.sum(w * (1.0 - factors))
         if self.tv:
             d = jnp.diff(factors)
             eps = self.tv_smoothing

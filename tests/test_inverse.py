@@ -60,6 +60,36 @@ def test_regularisation_penalties():
     assert tv == pytest.approx(0.6, rel=1e-6)
     with pytest.raises(ValueError, match="Regularisation.l2"):
         inverse.Regularisation(l2=-1.0)
+    # Sparsity: l1 · Σ loss (an exponential prior on each loss), scalar or one weight per element.
+    assert float(inverse.Regularisation(l1=3.0).penalty(f)) == pytest.approx(3.0 * 0.6)
+    per = inverse.Regularisation(l1=[0.0, 0.0, 5.0, 1.0])
+    assert per.l1 == (0.0, 0.0, 5.0, 1.0) and hash(per)  # static configuration of the objective
+    assert float(per.penalty(f)) == pytest.approx(5.0 * 0.3)
+    with pytest.raises(ValueError, match="Regularisation.l1"):
+        inverse.Regularisation(l1=-1.0)
+    with pytest.raises(ValueError, match="Regularisation.l1"):
+        inverse.Regularisation(l1=[1.0, float("nan")])
+    with pytest.raises(ValueError, match="Regularisation.l1: 2 weights for 4 elements"):
+        inverse.Regularisation(l1=[1.0, 1.0]).penalty(f)
+
+
+def test_refit_releases_the_found_zones_widened_by_the_margin():
+    from types import SimpleNamespace
+
+    from inverse._identify import _released_elements
+
+    f = np.ones(10)
+    f[3:5] = 0.7
+    f[9] = 0.9
+
+    def problem(l1):
+        return SimpleNamespace(sparsity=inverse.Regularisation(l1=l1).sparsity(10), natural_from_free=lambda z: z,
+                               factors=lambda nat: nat)
+
+    released = _released_elements(problem(50.0), f, threshold=0.05)
+    np.testing.assert_array_equal(np.flatnonzero(released), [1, 2, 3, 4, 5, 6, 7, 8, 9])
+    assert _released_elements(problem(0.0), f, threshold=0.05) is None  # no sparsity weight: nothing to refit
+    assert _released_elements(problem(50.0), np.ones(10), threshold=0.05) is None  # no zone
 
 
 def test_zones_are_contiguous_runs_above_the_threshold():
@@ -231,7 +261,8 @@ def test_a_wrong_vehicle_mass_is_calibrated_and_the_zone_still_found(small_beam,
     assert 4 * le - 1e-9 <= start <= 6 * le + 1e-9 and 6 * le - 1e-9 <= end <= 8 * le + 1e-9
     assert loss == pytest.approx(0.3, abs=0.1)
     finite = result.history[np.isfinite(result.history)]
-    assert np.all(np.diff(finite) <= 1e-9) and finite[-1] < finite[0]
+    # Decreasing, except where the refit restarts (its objective and start point differ).
+    assert np.count_nonzero(np.diff(finite) > 1e-9) <= 1 and finite[-1] < finite[0]
     assert np.all(result.lower <= result.stiffness_factors) and np.all(result.stiffness_factors <= result.upper)
     # Whitened residuals: χ² per datum near 1 when model and noise level fit (model error ≲ noise).
     assert all(0.8 < c < 1.5 for c in result.chi2_per_datum)
