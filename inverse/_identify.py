@@ -53,6 +53,11 @@ def _nuisance_objective(problem_and_damage, params):
     return objective(problem, {**params, "damage": damage})
 
 
+def _best_start(trace) -> int:
+    """Index of the start with the lowest finite final objective."""
+    return int(np.argmin(np.where(np.isfinite(trace.values), trace.values, np.inf)))
+
+
 #: Elements added on each side of a found zone before its refit (the sparse fit tends to
 #: concentrate a zone's loss on its core).
 REFIT_MARGIN = 2
@@ -344,7 +349,7 @@ def identify(
     c = inverse_sqrt(d[:, None] * h_nat * d[None, :])
     trace = minimise(objective, problem, params0, optimizer, precondition=(x_ref, c), progress=progress)
 
-    best = int(np.argmin(np.where(np.isfinite(trace.values), trace.values, np.inf)))
+    best = _best_start(trace)
     free = jax.tree_util.tree_map(lambda a: a[best], trace.params)
     history, value = trace.history[:, best], float(trace.values[best])
     converged, n_iter = bool(trace.converged[best]), int(trace.iterations[best])
@@ -366,7 +371,7 @@ def identify(
                                                           restart["damage"])}
             again = minimise(objective, problem, restart, optimizer, precondition=(x_ref, c),
                              progress=progress, desc="refit")
-            best = int(np.argmin(np.where(np.isfinite(again.values), again.values, np.inf)))
+            best = _best_start(again)
             free = jax.tree_util.tree_map(lambda a: a[best], again.params)
             history = np.concatenate([trace.history[:, best], again.history[1:, best]])
             value, converged = float(again.values[best]), bool(again.converged[best])

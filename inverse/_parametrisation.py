@@ -216,9 +216,9 @@ class Regularisation:
     — an exponential prior on each element's loss (losses are ≥ 0) with mean
     ``1/l1``: it favours sparse damage, a few elements with a large loss over
     many with a small one, which is what tells a local zone from a uniform
-    softening that an unknown road can mimic equally well. A scalar, or a
-    tuple with one weight per element (:func:`~inverse.identify` uses that to
-    refit found zones without it). ``tv``: smoothed total
+    softening that an unknown road can mimic equally well. A scalar, or one
+    weight per element (stored as a tuple; e.g. zero where damage is
+    expected). ``tv``: smoothed total
     variation ``tv·Σ_e (√((f_{e+1} − f_e)² + ε²) − ε)`` with ``ε =
     tv_smoothing``, favouring piecewise-constant fields (sharp zones).
     Dimensionless, in units of the objective (½χ²).
