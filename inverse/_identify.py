@@ -25,9 +25,8 @@ from vbijax._vehicle import exit_time, step_count
 
 from ._loss import Misfit, PassInfo, Problem, objective, pass_groups
 from ._measurement import Measurement
-from ._optimise import Optimizer, minimise
+from ._optimise import Optimizer, flatten, minimise
 from ._parametrisation import DamageBasis, Regularisation, _check_bounds
-from ._optimise import flatten
 from ._result import Identification, find_zones
 from ._uncertainty import gauss_newton, inverse_sqrt, laplace
 
@@ -78,7 +77,7 @@ def _released_elements(problem: Problem, free: dict, threshold: float):
         return None
     out = np.zeros(n, bool)
     for a, b, _ in zones:
-        out[max(int(round(a)) - REFIT_MARGIN, 0): min(int(round(b)) + REFIT_MARGIN, n)] = True
+        out[max(round(a) - REFIT_MARGIN, 0): min(round(b) + REFIT_MARGIN, n)] = True
     return out
 
 
