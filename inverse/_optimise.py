@@ -33,6 +33,8 @@ import numpy as np
 import optax
 from tqdm.auto import tqdm
 
+from vbijax._compile import jit
+
 
 @dataclasses.dataclass(frozen=True)
 class Optimizer:
@@ -73,7 +75,7 @@ class Optimizer:
                            linesearch=optax.scale_by_zoom_linesearch(self.max_linesearch_steps))
 
 
-@partial(jax.jit, static_argnames=("fun", "settings"))
+@partial(jit, static_argnames=("fun", "settings"))
 def _init(problem, params, *, fun, settings: Optimizer):
     del problem, fun
     state = jax.vmap(settings.transformation().init)(params)
@@ -83,7 +85,7 @@ def _init(problem, params, *, fun, settings: Optimizer):
     return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=a.dtype), state)
 
 
-@partial(jax.jit, static_argnames=("fun", "settings"))
+@partial(jit, static_argnames=("fun", "settings"))
 def _step(problem, params, state, done, *, fun, settings: Optimizer):
     """One iteration of every start: returns (params, state, objective at the input params)."""
     opt = settings.transformation()
@@ -106,7 +108,7 @@ def _step(problem, params, state, done, *, fun, settings: Optimizer):
     return jax.lax.map(lambda a: one(*a), (params, state, done))
 
 
-@partial(jax.jit, static_argnames=("fun",))
+@partial(jit, static_argnames=("fun",))
 def _values(problem, params, *, fun):
     return jax.vmap(partial(fun, problem))(params)
 

@@ -80,7 +80,8 @@ def test_vmap_over_damage_equals_loop(small_beam, hc_vehicle):
 
     batched = jax.vmap(acc)(factors)
     looped = jnp.stack([acc(f) for f in factors])
-    np.testing.assert_allclose(batched, looped, rtol=1e-10, atol=1e-12)
+    # Different XLA programs (batched; unbatched at top level with vbijax's CPU options): round-off only.
+    np.testing.assert_allclose(batched, looped, rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(looped))))
 
 
 def test_vmap_over_speed_and_vehicle_mass(small_beam, hc_vehicle):
@@ -95,7 +96,8 @@ def test_vmap_over_speed_and_vehicle_mass(small_beam, hc_vehicle):
 
     batched = jax.vmap(run)(speeds, masses)
     for i in range(3):
-        np.testing.assert_allclose(batched[i], run(speeds[i], masses[i]), rtol=1e-10, atol=1e-15)
+        one = run(speeds[i], masses[i])
+        np.testing.assert_allclose(batched[i], one, rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(one))))
 
 
 def test_second_call_does_not_retrace(small_beam, hc_vehicle):
@@ -106,6 +108,17 @@ def test_second_call_does_not_retrace(small_beam, hc_vehicle):
         vb.simulate(small_beam.with_stiffness_factors(f), dataclasses_replace_mass(hc_vehicle, 12000.0 + loss),
                     speed=12.0, dt=2e-3)
     assert _run._cache_size() == before
+
+
+def test_top_level_calls_get_the_cpu_options_and_nested_calls_do_not(small_beam, hc_vehicle):
+    # JAX refuses compiler options on a jit nested in a user's jit: the nested call must take the plain one.
+    tuned, plain = _run.tuned._cache_size(), _run.plain._cache_size()
+    top = vb.simulate(small_beam, hc_vehicle, speed=11.0, dt=2e-3).vehicle_acceleration
+    assert (_run.tuned._cache_size(), _run.plain._cache_size()) == (tuned + 1, plain)
+    nested = jax.jit(lambda s: vb.simulate(small_beam, hc_vehicle, speed=s, dt=2e-3, duration=1.5).vehicle_acceleration)
+    got = nested(11.0)
+    assert _run.tuned._cache_size() == tuned + 1  # traced inside the caller's program, not compiled on its own
+    np.testing.assert_allclose(got, top[: got.shape[0]], rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(top))))
 
 
 def dataclasses_replace_mass(veh, m):

@@ -7,6 +7,7 @@ integration in one differentiable, vmappable ``lax.scan``.
 """
 
 from ._beam import Beam, Support, zone_factors
+from ._compile import CPU_COMPILER_OPTIONS
 from ._contact import LinearContact, SmoothContact
 from ._integrator import HHT, Newmark
 from ._road import ISO8608_GD, Profile, iso8608
@@ -17,7 +18,7 @@ from ._vehicle import HalfCar, LinearVehicle, MovingForce, MovingVehicle, Quarte
 __version__ = "0.1.0"
 
 __all__ = [
-    "Beam", "Support", "zone_factors", "LinearContact", "SmoothContact", "HHT", "Newmark", "ISO8608_GD",
+    "Beam", "Support", "zone_factors", "CPU_COMPILER_OPTIONS", "LinearContact", "SmoothContact", "HHT", "Newmark", "ISO8608_GD",
     "Profile", "iso8608", "Result", "simulate", "amplitude_spectrum", "spectral_peak", "HalfCar",
     "LinearVehicle", "MovingForce", "MovingVehicle", "QuarterCar", "SprungMass", "__version__",
 ]

@@ -22,6 +22,7 @@ import numpy as np
 
 from . import _validate as v
 from ._beam import Beam, hermite, interpolate, locate
+from ._compile import jit
 from ._contact import LinearContact, solve_axle_forces
 from ._small import matvec, rpad, transpose
 from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
@@ -396,7 +397,7 @@ def check_acceleration_output(value) -> str:
     return value
 
 
-@partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
+@partial(jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
                                    "acceleration_output"))
 def _run(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes, dtype=None,
          checkpoint_every=None, acceleration_output="equilibrium") -> Result:

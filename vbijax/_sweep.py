@@ -26,6 +26,7 @@ import numpy as np
 
 from . import _validate as v
 from ._beam import Beam, interpolate
+from ._compile import jit
 from ._contact import LinearContact
 from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
 from ._io import _atomic_write
@@ -81,7 +82,7 @@ def _emitter(outputs, system, stepper, shapes_mid, shapes_pts, acceleration_outp
 TRAILING_MAX_MODES = 32
 
 
-@partial(jax.jit, static_argnames=("integrator", "road_spec", "n_steps", "n_modes", "dtype", "outputs",
+@partial(jit, static_argnames=("integrator", "road_spec", "n_steps", "n_modes", "dtype", "outputs",
                                    "checkpoint_every", "acceleration_output", "scenario_last",
                                    "shared_drive"))
 def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors, speeds, vparams, keys, *,
