@@ -239,17 +239,20 @@ class Beam:
     # ------------------------------------------------------------- matrices
     def stiffness_matrix(self, flexural_rigidity=None):
         """(n_dof, n_dof) global stiffness (before constraints), support springs included."""
+        return _assemble(self._element_stiffnesses(flexural_rigidity), self.n_elements)
+
+    def _element_stiffnesses(self, flexural_rigidity=None):
+        """(n_elements, 4, 4) element stiffness matrices, each support spring added to its element."""
         ei = self.flexural_rigidity * self.stiffness_factors if flexural_rigidity is None else flexural_rigidity
         le = self.element_length
-        k = _assemble(_element_stiffness(ei, le), self.n_elements)
+        k = _element_stiffness(ei, le)
         for s, (e, xi) in zip(self.supports, self.support_locations):
-            n = hermite(jnp.asarray(xi, k.dtype), le)
-            dofs = 2 * e + np.arange(4)
             if not s.vertical_rigid:
-                k = k.at[dofs[:, None], dofs[None, :]].add(s.vertical_stiffness * jnp.outer(n, n))
+                n = hermite(jnp.asarray(xi, k.dtype), le)
+                k = k.at[e].add(s.vertical_stiffness * jnp.outer(n, n))
             if not s.rotational_rigid:
                 dn = _hermite_slope(jnp.asarray(xi, k.dtype), le)
-                k = k.at[dofs[:, None], dofs[None, :]].add(s.rotational_stiffness * jnp.outer(dn, dn))
+                k = k.at[e].add(s.rotational_stiffness * jnp.outer(dn, dn))
         return k
 
     def mass_matrix(self):
@@ -300,18 +303,22 @@ class Beam:
         return jnp.sqrt(jnp.maximum(omega2[:n], 0.0)), phi[:, :n]
 
     def _subspace_modes(self, n, p):
-        free = self.free_dofs
+        free = np.zeros(self.n_dof)
+        free[self.free_dofs] = 1.0
         _, phi0 = self._eigen(self.flexural_rigidity)
-        k = self.stiffness_matrix()[np.ix_(free, free)]
-        m = self.mass_matrix()[np.ix_(free, free)]
-        x = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(k, lower=True), m @ phi0[free, :p])
-        kr, mr = x.T @ k @ x, x.T @ m @ x
+        m = self.mass_matrix()
+        y = (m @ phi0[:, :p]) * free[:, None]  # M Φ₀ on the free DOFs
+        diag, upper = _node_blocks(self._element_stiffnesses(), free)
+        n_nodes = self.n_elements + 1
+        x = _solve_node_blocks(diag, upper, y.reshape(n_nodes, 2, p)).reshape(self.n_dof, p)
+        # Bathe's form of the projection: K X = M Φ₀, so Xᵀ K X = Xᵀ M Φ₀ without a product by K.
+        kr, mr = x.T @ y, x.T @ (m @ x)
         chol = jnp.linalg.cholesky(0.5 * (mr + mr.T))
         a = jax.scipy.linalg.solve_triangular(chol, kr, lower=True)
         a = jax.scipy.linalg.solve_triangular(chol, a.T, lower=True)
         omega2, vecs = jnp.linalg.eigh(0.5 * (a + a.T))
-        phi_free = x @ jax.scipy.linalg.solve_triangular(chol.T, vecs[:, :n], lower=False)
-        return omega2[:n], jnp.zeros((self.n_dof, n), phi_free.dtype).at[free].set(phi_free)
+        phi = x @ jax.scipy.linalg.solve_triangular(chol.T, vecs[:, :n], lower=False)
+        return omega2[:n], phi
 
     def natural_frequencies(self, n_modes=None):
         """First ``n_modes`` natural frequencies in Hz, ascending."""
@@ -348,6 +355,69 @@ class Beam:
         f = jnp.zeros(self.n_dof).at[2 * e + jnp.arange(4)].add(-force * n)
         d = jnp.zeros(self.n_dof).at[free].set(jnp.linalg.solve(k, f[free]))
         return interpolate(d[:, None], jnp.atleast_1d(jnp.asarray(x, float)), self.length, self.n_elements)[:, 0]
+
+
+def _node_blocks(element_matrices, free):
+    """Node blocks of an assembled element matrix with the constrained DOFs made identity.
+
+    A beam couples only neighbouring nodes, so the global matrix (DOFs
+    (w, θ) per node) is block tridiagonal: returns the diagonal blocks
+    ``(n_nodes, 2, 2)`` and the blocks ``(n_nodes − 1, 2, 2)`` coupling node
+    i to node i + 1. ``free`` (n_dof,) is 1 at free DOFs, 0 at constrained
+    ones, whose rows and columns become those of the identity.
+    """
+    ke = element_matrices
+    zero = jnp.zeros((1, 2, 2), ke.dtype)
+    diag = jnp.concatenate([ke[:, :2, :2], zero]) + jnp.concatenate([zero, ke[:, 2:, 2:]])
+    upper = ke[:, :2, 2:]
+    f = jnp.asarray(free, ke.dtype).reshape(-1, 2)
+    diag = diag * f[:, :, None] * f[:, None, :] + jax.vmap(jnp.diag)(1.0 - f)
+    upper = upper * f[:-1, :, None] * f[1:, None, :]
+    return diag, upper
+
+
+def _mul2(a, b):
+    """``a @ b`` for stacks of 2×2 ``a`` and 2×k ``b`` as elementwise work (no tiny GEMMs)."""
+    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
+
+
+def _inv2(a):
+    det = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
+    adj = jnp.stack([jnp.stack([a[..., 1, 1], -a[..., 0, 1]], -1), jnp.stack([-a[..., 1, 0], a[..., 0, 0]], -1)], -2)
+    return adj / det[..., None, None]
+
+
+def _solve_node_blocks(diag, upper, rhs):
+    """Solve a symmetric positive definite block-tridiagonal system by block elimination.
+
+    ``diag`` (n, 2, 2), ``upper`` (n − 1, 2, 2) (block (i, i + 1); the
+    lower blocks are their transposes), ``rhs`` (n, 2, k) → ``x`` (n, 2, k).
+    Forward: ``S_i = D_i − E_{i−1}ᵀ S_{i−1}⁻¹ E_{i−1}``, ``z_i = b_i −
+    E_{i−1}ᵀ S_{i−1}⁻¹ z_{i−1}``; back: ``x_i = S_i⁻¹ (z_i − E_i x_{i+1})``.
+    The Schur complements of an SPD matrix are SPD, so no pivoting is
+    needed; the cost is O(n k) against O(n³) for a dense Cholesky.
+    """
+    zero = jnp.zeros_like(upper[:1])
+    below = jnp.swapaxes(jnp.concatenate([zero, upper]), -1, -2)  # block (i, i − 1)
+
+    def forward(carry, blk):
+        s_inv, z = carry
+        d, lo, b = blk
+        g = _mul2(lo, s_inv)
+        s_inv_i = _inv2(d - _mul2(g, jnp.swapaxes(lo, -1, -2)))
+        z_i = b - _mul2(g, z)
+        return (s_inv_i, z_i), (s_inv_i, z_i)
+
+    init = (jnp.zeros_like(diag[0]), jnp.zeros_like(rhs[0]))
+    _, (s_inv, z) = jax.lax.scan(forward, init, (diag, below, rhs))
+
+    def back(x_next, blk):
+        s_inv_i, z_i, up = blk
+        x = _mul2(s_inv_i, z_i - _mul2(up, x_next))
+        return x, x
+
+    _, x = jax.lax.scan(back, jnp.zeros_like(rhs[0]), (s_inv, z, jnp.concatenate([upper, zero])), reverse=True)
+    return x
 
 
 def _hermite_slope(xi, le):
