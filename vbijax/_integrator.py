@@ -39,8 +39,9 @@ from ._small import matvec, rpad
 
 
 class State(NamedTuple):
-    """Scan carry: bridge modal (q, q̇, q̈), vehicle (y, ẏ, ÿ), tyre forces and
-    generalised tyre forces (bridge ``fq``, vehicle ``fy``) of the current step."""
+    """Scan carry: bridge modal (q, q̇, q̈), vehicle (y, ẏ, ÿ), tyre forces,
+    generalised tyre forces on the bridge modes ``fq``, gap change and contact residual
+    of the current step (the vehicle's generalised forces are ``Lᵀ(P − P_s)``)."""
 
     q: jax.Array
     qd: jax.Array
@@ -50,19 +51,27 @@ class State(NamedTuple):
     ydd: jax.Array
     p: jax.Array
     fq: jax.Array
-    fy: jax.Array
     gap: jax.Array
     residual: jax.Array
 
 
 class Stepper(NamedTuple):
-    """What :meth:`factorise` precomputes (all constant over the run)."""
+    """What :meth:`factorise` precomputes (all constant over the run).
+
+    The vehicle's part of a step is three small products with matrices that
+    fold ``A_v⁻¹`` and ``M_v⁻¹`` in (``L`` the contact matrix, ``P_s`` the
+    static tyre loads): predictor ``a_y0 = G [u; w; P] + g``, correction
+    ``ÿ = a_y0 + H P``, and equilibrium ``ÿ_eq = E [ẏ; y; P] + e``.
+    """
 
     dt: jax.Array
     inv_bridge: jax.Array  # (n_modes,) 1 / A_bridge
-    inv_vehicle: jax.Array  # (n_v, n_v) A_vehicle⁻¹
-    flex_vehicle: jax.Array  # (m, m) L A_v⁻¹ Lᵀ over the solved axles
-    mass_inv_vehicle: jax.Array  # (n_v, n_v) M_v⁻¹, for the start acceleration
+    flex_vehicle: jax.Array  # (m, m) L A_v⁻¹ Lᵀ over the axles
+    vehicle_predictor: jax.Array  # G (n_v, 2 n_v + m): A_v⁻¹ [−C_v, −K_v, −α Lᵀ]
+    vehicle_predictor_load: jax.Array  # g (n_v,): −A_v⁻¹ Lᵀ P_s
+    vehicle_gain: jax.Array  # H (n_v, m): (1 + α) A_v⁻¹ Lᵀ
+    vehicle_equilibrium: jax.Array  # E (n_v, 2 n_v + m): M_v⁻¹ [−C_v, −K_v, Lᵀ]
+    vehicle_equilibrium_load: jax.Array  # e (n_v,): −M_v⁻¹ Lᵀ P_s
 
 
 class _AlphaMethod:
@@ -76,16 +85,20 @@ class _AlphaMethod:
         a1 = 1.0 + self.alpha
         g, b = self.gamma * dt, self.beta * dt * dt
         inv_bridge = 1.0 / (1.0 + a1 * (g * system.bridge_damping + b * system.bridge_stiffness))
+        m = system.contact_matrix.shape[0]
         if system.n_vehicle_dof:
-            av = system.vehicle_mass + a1 * (g * system.vehicle_damping + b * system.vehicle_stiffness)
-            inv_vehicle = jnp.linalg.inv(av)
-            lmat = system.contact_matrix
-            flex = lmat @ inv_vehicle @ lmat.T
+            c, k, lt = system.vehicle_damping, system.vehicle_stiffness, system.contact_matrix.T
+            av = system.vehicle_mass + a1 * (g * c + b * k)
+            inv_v = jnp.linalg.inv(av)
             minv = jnp.linalg.inv(system.vehicle_mass)
-        else:
-            inv_vehicle = minv = jnp.zeros((0, 0))
-            flex = jnp.zeros((0, 0))
-        return Stepper(jnp.asarray(dt), inv_bridge, inv_vehicle, flex, minv)
+            ps = system.static_load
+            pred = inv_v @ jnp.concatenate([-c, -k, -self.alpha * lt], axis=1)
+            equi = minv @ jnp.concatenate([-c, -k, lt], axis=1)
+            return Stepper(jnp.asarray(dt), inv_bridge, system.contact_matrix @ inv_v @ lt, pred, -inv_v @ (lt @ ps),
+                           a1 * inv_v @ lt, equi, -minv @ (lt @ ps))
+        empty = jnp.zeros((0, m))
+        return Stepper(jnp.asarray(dt), inv_bridge, jnp.zeros((m, m)), empty, jnp.zeros(0), empty, empty,
+                       jnp.zeros(0))
 
     def init(self, system, stepper: Stepper, drive, y0) -> State:
         """State at t₀: bridge undeformed and at rest, vehicle at rest at ``y0``.
@@ -99,10 +112,10 @@ class _AlphaMethod:
         phi_c = system.contact_modes(drive)
         gap, gap_rate = system.gap(phi_c, drive, zq, zq, y0, yd0)
         p = system.axle_forces(gap, gap_rate)
-        fq, fy = system.generalised_forces(phi_c, p)
+        fq = system.bridge_forces(phi_c, p)
         qdd = fq - system.bridge_damping * zq - system.bridge_stiffness * zq
-        ydd = matvec(stepper.mass_inv_vehicle, fy - matvec(system.vehicle_stiffness, y0)) if system.n_vehicle_dof else y0
-        return State(zq, zq, qdd, y0, yd0, ydd, p, fq, fy, gap, jnp.zeros((), zq.dtype))
+        ydd = _vehicle_equilibrium(stepper, yd0, y0, p) if system.n_vehicle_dof else y0
+        return State(zq, zq, qdd, y0, yd0, ydd, p, fq, gap, jnp.zeros((), zq.dtype))
 
     def step(self, system, stepper: Stepper, state: State, drive) -> State:
         al, be, ga, dt = self.alpha, self.beta, self.gamma, stepper.dt
@@ -120,23 +133,25 @@ class _AlphaMethod:
         # Vehicles, small and dense; static tyre loads balance gravity.
         yp, ydp = predict(state.y, state.yd, state.ydd)
         if system.n_vehicle_dof:
-            cv, kvh = system.vehicle_damping, system.vehicle_stiffness
-            rhs_y = (-a1 * (matvec(cv, ydp) + matvec(kvh, yp))
-                     - al * (state.fy - matvec(cv, state.yd) - matvec(kvh, state.y))
-                     - a1 * system.static_vehicle_force)
-            ay0 = matvec(stepper.inv_vehicle, rhs_y)
+            stacked = jnp.concatenate([a1 * ydp - al * state.yd, a1 * yp - al * state.y, state.p], axis=0)
+            ay0 = matvec(stepper.vehicle_predictor, stacked) + rpad(stepper.vehicle_predictor_load, yp.ndim)
         else:
             ay0 = yp
 
         phi_c = system.contact_modes(drive)  # (n_axles, n_modes)
         gap0, rate0 = system.gap(phi_c, drive, qp + ks * aq0, qdp + kv * aq0, yp + ks * ay0, ydp + kv * ay0)
         p, gap, res = system.solve_forces(phi_c, stepper, gap0, rate0, a1 * ks, a1 * kv, state.p)
-        fq, fy = system.generalised_forces(phi_c, p)
+        fq = system.bridge_forces(phi_c, p)
         qdd = aq0 + a1 * stepper.inv_bridge * fq
-        ydd = ay0 + a1 * matvec(stepper.inv_vehicle, fy + system.static_vehicle_force) if system.n_vehicle_dof else ay0
-        return State(
-            qp + ks * qdd, qdp + kv * qdd, qdd, yp + ks * ydd, ydp + kv * ydd, ydd, p, fq, fy, gap, res,
-        )
+        ydd = ay0 + matvec(stepper.vehicle_gain, p) if system.n_vehicle_dof else ay0
+        return State(qp + ks * qdd, qdp + kv * qdd, qdd, yp + ks * ydd, ydp + kv * ydd, ydd, p, fq, gap, res)
+
+
+def _vehicle_equilibrium(stepper: Stepper, yd, y, p):
+    """``M_v⁻¹ (Lᵀ(P − P_s) − C_v ẏ − K_v y)`` in one product (axes as in the time loop)."""
+    e = stepper.vehicle_equilibrium
+    e = rpad(e, y.ndim + 1)
+    return matvec(e, jnp.concatenate([yd, y, p], axis=0)) + rpad(stepper.vehicle_equilibrium_load, y.ndim)
 
 
 def equilibrium_acceleration(system, stepper: Stepper, state: State) -> State:
@@ -151,10 +166,7 @@ def equilibrium_acceleration(system, stepper: Stepper, state: State) -> State:
     qdd = state.fq - rpad(system.bridge_damping, n) * state.qd - rpad(system.bridge_stiffness, n) * state.q
     if not system.n_vehicle_dof:
         return state._replace(qdd=qdd)
-    m = state.y.ndim + 1
-    rhs = (state.fy - matvec(rpad(system.vehicle_damping, m), state.yd)
-           - matvec(rpad(system.vehicle_stiffness, m), state.y))
-    return state._replace(qdd=qdd, ydd=matvec(rpad(stepper.mass_inv_vehicle, m), rhs))
+    return state._replace(qdd=qdd, ydd=_vehicle_equilibrium(stepper, state.yd, state.y, state.p))
 
 
 @partial(jax.tree_util.register_dataclass, data_fields=[], meta_fields=["alpha"])

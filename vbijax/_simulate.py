@@ -24,7 +24,7 @@ from . import _validate as v
 from ._beam import Beam, hermite, interpolate, locate
 from ._compile import jit
 from ._contact import LinearContact, solve_axle_forces
-from ._small import matvec, rpad, transpose
+from ._small import matvec, rpad
 from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
 from ._road import Profile
 from ._vehicle import MovingForce, MovingVehicle, axle_travel, exit_time, step_count
@@ -81,10 +81,6 @@ class CoupledSystem:
     def n_vehicle_dof(self) -> int:
         return int(self.vehicle_mass.shape[0])
 
-    @property
-    def static_vehicle_force(self):
-        return matvec(transpose(self.contact_matrix), self.static_load)
-
     def contact_modes(self, drive):
         """(n_axles, n_modes, *batch): mode-shape values at each contact point (zero off the span).
 
@@ -111,9 +107,9 @@ class CoupledSystem:
         p = self.law.force(self.static_compression + gap, rate, self.tyre_stiffness, self.tyre_damping)
         return p.at[np.asarray(self.forced, int)].set(self.static_load[np.asarray(self.forced, int)])
 
-    def generalised_forces(self, phi_c, p):
-        """Tyre forces on the bridge modes (total) and on the vehicle DOFs (net of static)."""
-        return -jnp.sum(phi_c * p[:, None], axis=0), matvec(transpose(self.contact_matrix), p - self.static_load)
+    def bridge_forces(self, phi_c, p):
+        """Generalised tyre forces on the bridge modes, ``−Σ_axles φ(x_c) P`` (total, static part included)."""
+        return -jnp.sum(phi_c * p[:, None], axis=0)
 
     def solve_forces(self, phi_c, stepper, gap0, rate0, kappa_s, kappa_v, guess):
         """Tyre forces of the step; ``gap0``/``rate0`` are those with P = 0 added."""
