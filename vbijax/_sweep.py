@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import mmap
 from functools import partial
 from pathlib import Path
 
@@ -347,7 +348,7 @@ def sweep(
     t_grid = float(dt) * np.arange(n_steps + 1)
 
     mine = [i for i in range(n_chunks) if i % n_proc == proc]
-    results = {}
+    results, scratch = {}, {}
     from tqdm.auto import tqdm
 
     for i in tqdm(mine, desc="sweep", unit="chunk", disable=not progress):
@@ -359,13 +360,15 @@ def sweep(
         speed_i, keys_i = (speeds[0], keys[0]) if shared_drive else jax.device_put((speeds[idx], keys[idx]),
                                                                                    batch_sharding)
         out = jax.device_get(_run_chunk(*shared, args[0], speed_i, args[1], keys_i, **static_kw))
-        out = {k: np.array(a[: hi - lo]) for k, a in out.items()}
-        for a in out.values():
-            _mask_after_end(a, n_samples[lo:hi])
-        if store_path is not None:
-            _atomic_savez(_chunk_path(store_path, i), **out)
+        if store_path is not None:  # one scratch buffer per channel, reused by every chunk
+            dest = {k: scratch.setdefault(k, _buffer(a.shape))[: hi - lo] for k, a in out.items()}
         else:
-            results[i] = out
+            dest = {k: results.setdefault(k, _buffer((n,) + a.shape[1:]))[lo:hi] for k, a in out.items()}
+        for k, a in out.items():
+            dest[k][...] = a[: hi - lo]
+            _mask_after_end(dest[k], n_samples[lo:hi])
+        if store_path is not None:
+            _atomic_savez(_chunk_path(store_path, i), **dest)
 
     if n_proc > 1:
         from jax.experimental import multihost_utils
@@ -373,13 +376,28 @@ def sweep(
         multihost_utils.sync_global_devices("vbijax.sweep")
     if store_path is not None:
         return load_sweep(store_path)
-    merged = {k: np.concatenate([results[i][k] for i in range(n_chunks)]) for k in outputs}
-    return {**merged, "t": t_grid, "n_samples": n_samples}
+    return {**{k: results[k] for k in outputs}, "t": t_grid, "n_samples": n_samples}
 
 
 def _mask_after_end(a, counts):
     for j, c in enumerate(counts):
         a[j, c:] = np.nan
+
+
+def _buffer(shape, dtype=np.float64):
+    """A zeroed array of ``shape`` in its own anonymous memory map.
+
+    Sweep outputs are large (10⁵ crossings of a half car at 1 ms: ~11 GB).
+    NumPy advises the kernel to back big arrays with transparent huge pages;
+    where the kernel defragments on demand for such advice (THP
+    ``defrag=madvise``, the default of many distributions), the first write
+    stalls in page compaction: measured 1.0 s to fill 89 MB against 0.04 s
+    without the advice on the development machine. A plain memory map gets
+    ordinary pages.
+    """
+    count = int(np.prod(shape))
+    size = max(count * np.dtype(dtype).itemsize, 1)
+    return np.frombuffer(mmap.mmap(-1, size), dtype=dtype, count=count).reshape(shape)
 
 
 def load_sweep(path) -> dict:
@@ -399,10 +417,13 @@ def load_sweep(path) -> dict:
                          "rerun the same sweep to finish it")
     with np.load(store / "inputs.npz", allow_pickle=False) as f:
         inputs = {k: f[k] for k in f.files}
-    chunks = []
+    out, lo = {}, 0
     for i in range(manifest["n_chunks"]):
         with np.load(_chunk_path(store, i), allow_pickle=False) as f:
-            chunks.append({k: f[k] for k in f.files})
-    out = {k: np.concatenate([c[k] for c in chunks]) for k in manifest["outputs"]}
+            for k in manifest["outputs"]:
+                a = f[k]
+                dest = out.setdefault(k, _buffer((manifest["n_scenarios"],) + a.shape[1:], a.dtype))
+                dest[lo:lo + a.shape[0]] = a
+        lo += a.shape[0]
     t = manifest["dt"] * np.arange(manifest["n_steps"] + 1)
     return {**out, "t": t, **inputs, "manifest": manifest}
