@@ -157,8 +157,8 @@ def _vehicle_equilibrium(stepper: Stepper, yd, y, p):
 def equilibrium_acceleration(system, stepper: Stepper, state: State) -> State:
     """``state`` with its bridge modal and vehicle accelerations replaced by those in equilibrium.
 
-    ``q̈ = f_q − (α_R + β_R ω²) q̇ − ω² q`` and ``ÿ = M_v⁻¹ (f_y − C_v ẏ − K_v y)``
-    with the tyre forces of the same state (f_y net of the static loads,
+    ``q̈ = f_q − (α_R + β_R ω²) q̇ − ω² q`` and ``ÿ = M_v⁻¹ (Lᵀ(P − P_s) − C_v ẏ − K_v y)``
+    with the tyre forces P of the same state (net of the static loads P_s,
     which balance gravity). Axes as in the time loop (batch axes last; a
     system without them serves the whole batch).
     """
