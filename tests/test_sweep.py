@@ -203,8 +203,8 @@ def test_bad_input(setup):
 
 
 def test_gradient_memory_is_bounded_by_checkpointing():
-    # 10⁴ steps of the seed half car: reverse-mode temporaries from XLA's
-    # compiled memory analysis, with the default √n checkpoint blocks.
+    # 10⁴ steps of the seed half car with all 99 modes: reverse-mode
+    # temporaries from XLA's compiled memory analysis.
     beam = vb.Beam.uniform(**{**SMALL, "n_elements": 50})
     veh = vb.HalfCar(**HC_VEHICLE)
 
@@ -217,7 +217,9 @@ def test_gradient_memory_is_bounded_by_checkpointing():
         compiled = jax.jit(jax.grad(loss)).lower(jnp.ones(50)).compile()
         return compiled.memory_analysis().temp_size_in_bytes
 
-    with_ckpt = grad_temp_bytes(None)
-    without = grad_temp_bytes(0)
-    assert with_ckpt < 200e6
-    assert with_ckpt < without / 10
+    default, blocks, everything = grad_temp_bytes(None), grad_temp_bytes(100), grad_temp_bytes(0)
+    # The default keeps one state per step (413 float64 = 3.3 kB, 33 MB for 10⁴ steps) and
+    # recomputes each step's intermediates; blocks of √n keep O(√n) states.
+    assert default < 200e6
+    assert default < everything / 2
+    assert blocks < everything / 10

@@ -346,20 +346,32 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
     return system, stepper, state0, rest, t, x, drive
 
 
-def auto_checkpoint(n_steps: int) -> int:
-    """Default block length for checkpointing: √n steps, so reverse mode keeps
-    O(√n) states instead of n."""
-    return max(int(math.ceil(math.sqrt(n_steps))), 1)
+#: Reverse-mode memory (bytes) up to which the default keeps every step's carry.
+CARRY_BUDGET = 64 * 2**20
+
+
+def auto_checkpoint(n_steps: int, carry_bytes: int = 0) -> int:
+    """Default checkpointing of the time loop for ``n_steps`` steps of a
+    ``carry_bytes`` state: 1 (every step's state kept, its internals
+    recomputed in the reverse pass) while the states fit in
+    :data:`CARRY_BUDGET`, else blocks of √n steps (O(√n) states)."""
+    if n_steps * carry_bytes <= CARRY_BUDGET:
+        return 1
+    return max(int(math.ceil(math.sqrt(n_steps))), 2)
 
 
 def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=None):
     """Run the time loop; ``emit(state)`` picks what is kept per step.
 
-    Returns the stacked outputs with the start state's first. Steps run in a
-    scan over blocks of ``checkpoint_every`` steps, each block under
-    ``jax.checkpoint``: the reverse pass stores one state per block and
-    recomputes inside a block, so gradient memory grows as n/b + b instead of
-    n (b = √n by default). Forward runs are unaffected.
+    Returns the stacked outputs with the start state's first. What reverse
+    mode stores (forward runs are unaffected): ``checkpoint_every = 0``
+    every intermediate of every step; ``1`` only each step's state (the
+    step is rematerialised under ``jax.checkpoint`` in the reverse pass:
+    fewer, larger reverse operations, measured 3.0× the forward time against
+    3.9× when everything is stored, seed half car with 12 modes); ``b ≥ 2``
+    one state per block of b steps (each block recomputed, then stepped back:
+    memory n/b + b states, ~4× the forward time). ``None``: see
+    :func:`auto_checkpoint`.
     """
     n = jax.tree_util.tree_leaves(rest)[0].shape[0]
 
@@ -367,8 +379,13 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
         new = integrator.step(system, stepper, state, d)
         return new, emit(new)
 
-    block = auto_checkpoint(n) if checkpoint_every is None else int(checkpoint_every)
-    if block <= 0 or block >= n:
+    carry_bytes = sum(a.size * a.dtype.itemsize for a in jax.tree_util.tree_leaves(state0))
+    block = auto_checkpoint(n, carry_bytes) if checkpoint_every is None else int(checkpoint_every)
+    if block == 1:
+        # No optimisation barrier: inside a scan, common-subexpression
+        # elimination cannot merge the recomputation with the forward step.
+        _, hist = jax.lax.scan(jax.checkpoint(body, prevent_cse=False), state0, rest)
+    elif block <= 0 or block >= n:
         _, hist = jax.lax.scan(body, state0, rest)
     else:
         n_blocks = -(-n // block)
@@ -453,8 +470,10 @@ def simulate(
     ``gravity`` m/s². ``dtype``: ``None`` (float64) or ``jnp.float32`` to run
     the time loop in float32 (set-up still in float64; within 1 % of float64
     on the seed cases, see ``tests/test_precision.py``).
-    ``checkpoint_every``: block length (steps) of the reverse-mode
-    checkpointing, default √n_steps; ``0`` stores every step.
+    ``checkpoint_every``: what reverse mode stores, see
+    :func:`~vbijax._simulate.integrate`: ``0`` everything, ``1`` each step's
+    state (the default while those fit in 64 MiB), ``b`` one state per
+    block of b steps (the default beyond, b = √n_steps).
     ``acceleration_output``: ``"equilibrium"`` (default) reports the
     accelerations in equilibrium at each output time, ``M⁻¹(F − C v − K u)``,
     second-order accurate in Δt; ``"algorithmic"`` the HHT acceleration
