@@ -109,7 +109,7 @@ class CoupledSystem:
 
     def bridge_forces(self, phi_c, p):
         """Generalised tyre forces on the bridge modes, ``−Σ_axles φ(x_c) P`` (total, static part included)."""
-        return -jnp.sum(phi_c * p[:, None], axis=0)
+        return jnp.sum(phi_c * (-p)[:, None], axis=0)  # negated inside the reduction, not after it
 
     def solve_forces(self, phi_c, stepper, gap0, rate0, kappa_s, kappa_v, guess):
         """Tyre forces of the step; ``gap0``/``rate0`` are those with P = 0 added."""
