@@ -179,6 +179,48 @@ def test_two_devices_identical_to_one(setup, tmp_path):
             assert np.array_equal(np.isnan(two[name]), np.isnan(ref))
 
 
+_PROCESS = textwrap.dedent("""
+    import jax, sys
+    jax.config.update("jax_enable_x64", True)
+    jax.distributed.initialize(coordinator_address="localhost:{port}", num_processes=2, process_id=int(sys.argv[1]))
+    import numpy as np
+    import vbijax as vb
+    sys.path.insert(0, {tests!r})
+    from test_sweep import ROAD, SMALL, HC_VEHICLE
+    assert jax.process_count() == 2 and len(jax.local_devices()) == 1
+    d = np.load({inputs!r})
+    vb.sweep(vb.Beam.uniform(**SMALL), vb.HalfCar(**HC_VEHICLE), d["factors"], speed=d["speeds"], dt=2e-3,
+             road=ROAD, vehicle_params={{"body_mass": d["masses"]}}, chunk_size=3, store={store!r},
+             outputs=("vehicle_acceleration", "midspan_acceleration", "contact_force"), progress=False)
+""")
+
+
+def test_two_processes_share_a_store_identical_to_one(setup, tmp_path):
+    # A multi-host job in miniature: two processes joined by jax.distributed on this machine,
+    # each running its share of the chunks (0, 2 and 1) into one store.
+    import socket
+
+    beam, veh, factors, speeds, masses = setup
+    np.savez(tmp_path / "in.npz", factors=factors, speeds=speeds, masses=masses)
+    with socket.socket() as sock:
+        sock.bind(("localhost", 0))
+        port = sock.getsockname()[1]
+    script = _PROCESS.format(port=port, tests=str(Path(__file__).parent), inputs=str(tmp_path / "in.npz"),
+                             store=str(tmp_path / "store"))
+    procs = [subprocess.Popen([sys.executable, "-c", script, str(i)], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for i in range(2)]
+    try:
+        errors = [proc.communicate(timeout=300)[1] for proc in procs]
+    finally:
+        for proc in procs:  # one that failed leaves the other waiting at a barrier
+            proc.kill()
+    assert all(proc.returncode == 0 for proc in procs), "\n".join(errors)
+    two = vb.load_sweep(tmp_path / "store")
+    one = vb.sweep(beam, veh, factors, **_kw(setup))
+    for name in ("vehicle_acceleration", "midspan_acceleration", "contact_force"):
+        np.testing.assert_array_equal(two[name], one[name])  # the same program on the same device kind
+
+
 def test_bad_input(setup):
     beam, veh, factors, speeds, masses = setup
     kw = dict(dt=2e-3, progress=False)

@@ -327,10 +327,18 @@ def sweep(
               **{f"vehicle_params.{k}": a for k, a in vparams.items()}}
     manifest = {**static, "inputs_hash": _hash_inputs(static, {**inputs, **leaf_arrays}), "n_scenarios": n,
                 "n_chunks": n_chunks, "channels": {o: CHANNELS[o] for o in outputs}}
-    store_path = None if store is None else _open_store(store, manifest, inputs)
     n_proc, proc = jax.process_count(), jax.process_index()
-    if n_proc > 1 and store_path is None:
+    if n_proc > 1 and store is None:
         raise ValueError("store: a multi-process sweep needs a store shared by all processes")
+    if n_proc > 1:
+        # Process 0 creates the store; the others open it once it exists (opened at the same
+        # time, one process would find the other's half-written directory and refuse it).
+        from jax.experimental import multihost_utils
+
+        if proc == 0:
+            _open_store(store, manifest, inputs)
+        multihost_utils.sync_global_devices("vbijax.sweep.store")
+    store_path = None if store is None else _open_store(store, manifest, inputs)
 
     mesh = jax.sharding.Mesh(np.array(devs), ("batch",))
     batch_sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
