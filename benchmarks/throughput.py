@@ -85,7 +85,7 @@ def main(argv=None):
         grad = jax.jit(jax.grad(loss), compiler_options=opts)
         jax.block_until_ready(fwd(factors[0]))
         jax.block_until_ready(grad(factors[0]))
-        ratio = best_of(lambda: grad(factors[2]), 3 * args.repeat) / best_of(lambda: fwd(factors[2]), 3 * args.repeat)
+        ratio = best_of(lambda: grad(factors[2]), 10 * args.repeat) / best_of(lambda: fwd(factors[2]), 10 * args.repeat)
         rows.append((label, args.batch / t_vmap, args.batch / t_sweep, warm * 1e3, compile_s, ratio))
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "

@@ -48,8 +48,9 @@ def solve_small(a, b):
     """
     m = b.shape[0]
     if m == 2:  # Cramer's rule: one fused loop (the usual tandem axle pair)
-        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-        return jnp.stack([a[1, 1] * b[0] - a[0, 1] * b[1], a[0, 0] * b[1] - a[1, 0] * b[0]], axis=0) / det
+        r = 1.0 / (a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0])
+        # Scaled per row, not the stack divided: the latter's reverse pass sums over the stacked axis.
+        return jnp.stack([(a[1, 1] * b[0] - a[0, 1] * b[1]) * r, (a[0, 0] * b[1] - a[1, 0] * b[0]) * r], axis=0)
     if m > 8:
         x = jnp.linalg.solve(jnp.moveaxis(a, (0, 1), (-2, -1)), jnp.moveaxis(b, 0, -1)[..., None])
         return jnp.moveaxis(x[..., 0], -1, 0)
