@@ -102,3 +102,23 @@ def test_subspace_modes_match_full_eigensolve(hc_beam):
         # Mode shapes agree up to sign.
         dots = np.abs(np.sum(np.asarray(phi * (beam.mass_matrix() @ phi_full[:, :12])), axis=0))
         np.testing.assert_allclose(dots, 1.0, atol=1e-6)
+
+
+def test_block_elimination_equals_a_dense_solve_with_interior_support_spring_and_damage():
+    # The subspace step's K X = M Φ₀ by elimination over node blocks: fixed end (two identity
+    # rows), an interior rigid support, an elastic support inside an element, damaged EI.
+    from vbijax._beam import _node_blocks, _solve_node_blocks
+
+    beam = vb.Beam.uniform(30.0, 2e11, 0.05, 4000.0, 30, supports=[
+        ("fixed", 0.0), ("roller", 15.0), vb.Support.spring(22.5 + 0.3, vertical=5e7), ("roller", "end")])
+    beam = beam.with_stiffness_factors(vb.zone_factors(beam, 4.0, 9.0, 0.4))
+    free = np.zeros(beam.n_dof)
+    free[beam.free_dofs] = 1.0
+    rhs = np.random.default_rng(0).standard_normal((beam.n_dof, 5)) * free[:, None]
+    diag, upper = _node_blocks(beam._element_stiffnesses(), free)
+    x = np.asarray(_solve_node_blocks(diag, upper, jnp.asarray(rhs).reshape(-1, 2, 5))).reshape(beam.n_dof, 5)
+    k = np.asarray(beam.stiffness_matrix())[np.ix_(beam.free_dofs, beam.free_dofs)]
+    ref = np.linalg.solve(k, rhs[beam.free_dofs])
+    # Both solves are backward stable: forward error ~ cond(K)·ε ≈ 1.6e4 · 2.2e-16, bounded at 1e-10.
+    np.testing.assert_allclose(x[beam.free_dofs], ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+    assert np.all(x[free == 0] == 0.0)
