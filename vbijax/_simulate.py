@@ -367,7 +367,7 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
     mode stores (forward runs are unaffected): ``checkpoint_every = 0``
     every intermediate of every step; ``1`` only each step's state (the
     step is rematerialised under ``jax.checkpoint`` in the reverse pass:
-    fewer, larger reverse operations, measured 3.0× the forward time against
+    fewer, larger reverse operations, measured 3.1–3.4× the forward time against
     3.9× when everything is stored, seed half car with 12 modes); ``b ≥ 2``
     one state per block of b steps (each block recomputed, then stepped back:
     memory n/b + b states, ~4× the forward time). ``None``: see
@@ -382,8 +382,8 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
     carry_bytes = sum(a.size * a.dtype.itemsize for a in jax.tree_util.tree_leaves(state0))
     block = auto_checkpoint(n, carry_bytes) if checkpoint_every is None else int(checkpoint_every)
     if block == 1:
-        # No optimisation barrier: inside a scan, common-subexpression
-        # elimination cannot merge the recomputation with the forward step.
+        # No optimisation barrier: the scan's loop boundary already keeps XLA from merging the
+        # recomputation with the forward step (measured: the barrier makes the gradient ~15 % slower).
         _, hist = jax.lax.scan(jax.checkpoint(body, prevent_cse=False), state0, rest)
     elif block <= 0 or block >= n:
         _, hist = jax.lax.scan(body, state0, rest)
