@@ -9,7 +9,8 @@ trials as the slowest one needs (each trial a full simulation). With a
 large body (three 2 700-step passes) it wedged the XLA CPU runtime of JAX
 0.10 under XLA's default CPU options; with vbijax's
 (:data:`vbijax.CPU_COMPILER_OPTIONS`) it runs, but the vehicle-off
-benchmark took 183 s against 84 s mapped. The final objective values are evaluated with ``vmap``. A start stops when its objective decreased by
+benchmark took 183 s against 84 s mapped. The final objective values are
+evaluated with ``vmap``. A start stops when its objective decreased by
 less than ``tol`` over the last ``patience`` iterations (or went non-finite,
 when it is reset to its last finite point); from then on it is frozen. The
 step takes the problem as an argument, so repeated identifications with the

@@ -18,7 +18,8 @@ from ._vehicle import HalfCar, LinearVehicle, MovingForce, MovingVehicle, Quarte
 __version__ = "0.1.0"
 
 __all__ = [
-    "Beam", "Support", "zone_factors", "CPU_COMPILER_OPTIONS", "LinearContact", "SmoothContact", "HHT", "Newmark", "ISO8608_GD",
+    "Beam", "Support", "zone_factors", "CPU_COMPILER_OPTIONS", "LinearContact", "SmoothContact", "HHT", "Newmark",
+    "ISO8608_GD",
     "Profile", "iso8608", "Result", "simulate", "amplitude_spectrum", "spectral_peak", "HalfCar",
     "LinearVehicle", "MovingForce", "MovingVehicle", "QuarterCar", "SprungMass", "__version__",
 ]

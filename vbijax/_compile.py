@@ -6,10 +6,10 @@ last: every operation of a step is a small reduction or elementwise loop over
 custom fusions by default, whose per-call overhead dominates at these sizes:
 with them off, the seed half-car sweep (12 modes, chunks of 256) runs 1.7×
 faster (425 → 731 crossings/s on the 2-core development CPU; single crossings
-are unaffected). The options are XLA debug options, so other backends ignore
-them; they are applied to a call only where it is compiled at top level (JAX
-refuses compiler options on a jit nested in a user's own ``jit``, where the
-user's options rule, see :data:`CPU_COMPILER_OPTIONS`).
+are unaffected). They are applied only where the default backend is the CPU
+and the call is compiled at top level (JAX refuses compiler options on a jit
+nested in a user's own ``jit``, where the user's options rule, see
+:data:`CPU_COMPILER_OPTIONS`).
 """
 
 from __future__ import annotations

@@ -24,6 +24,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
 
 from . import _validate as v
 from ._beam import Beam, interpolate
@@ -330,15 +331,15 @@ def sweep(
     n_proc, proc = jax.process_count(), jax.process_index()
     if n_proc > 1 and store is None:
         raise ValueError("store: a multi-process sweep needs a store shared by all processes")
+    store_path = None
+    if store is not None and proc == 0:
+        store_path = _open_store(store, manifest, inputs)
     if n_proc > 1:
-        # Process 0 creates the store; the others open it once it exists (opened at the same
-        # time, one process would find the other's half-written directory and refuse it).
-        from jax.experimental import multihost_utils
-
-        if proc == 0:
-            _open_store(store, manifest, inputs)
+        # The others open the store once process 0 has created it (opened at the same time, one
+        # process would find the other's half-written directory and refuse it).
         multihost_utils.sync_global_devices("vbijax.sweep.store")
-    store_path = None if store is None else _open_store(store, manifest, inputs)
+        if proc != 0:
+            store_path = _open_store(store, manifest, inputs)
 
     mesh = jax.sharding.Mesh(np.array(devs), ("batch",))
     batch_sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
@@ -379,8 +380,6 @@ def sweep(
             _atomic_savez(_chunk_path(store_path, i), **dest)
 
     if n_proc > 1:
-        from jax.experimental import multihost_utils
-
         multihost_utils.sync_global_devices("vbijax.sweep")
     if store_path is not None:
         return load_sweep(store_path)
