@@ -1,9 +1,11 @@
-"""Where a sweep chunk's time goes: per-scenario set-up against the time loop.
+"""Where a sweep chunk's time goes: the per-scenario set-up against the time loop.
 
-Seed half car on the 50-element beam, class A road, dt = 1 ms, 12 modes.
-One compiled chunk runs at two speeds (10 and 40 m/s: 2 731 and 683
-samples); the difference gives the time per step, the rest the fixed cost
-(modal set-up, factorisation, start state, drive), both per crossing.
+Seed half car on the 50-element beam, class A road, dt = 1 ms, 12 modes,
+2 731 samples. For each chunk size: the chunk's set-up (modes,
+factorisation, start state, drive; one ``vmap``-ed call), its time loop
+alone, and the loops of two chunks run at once from two threads (what
+``vb.sweep`` does on a 2-core CPU), as time per crossing and per
+crossing-step.
 
 Run: ``python benchmarks/sweep_breakdown.py [--chunk 128 256 512]``.
 """
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 
@@ -23,28 +26,38 @@ from vbijax import _sweep  # noqa: E402
 from vbijax._verify import HALF_BEAM, HALF_VEHICLE, _seed_road  # noqa: E402
 
 
-def chunk_time(beam, veh, road, factors, speed, repeat):
-    """Best wall time (s) of one compiled chunk and its step count."""
+def best(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def chunk_calls(beam, veh, road, factors):
+    """The set-up and loop calls of one chunk, as vb.sweep makes them."""
     seen = {}
-    run = _sweep._run_chunk
+    setup = _sweep._setup_chunk
 
-    def timed(*args, **kwargs):
-        out = jax.block_until_ready(run(*args, **kwargs))
-        times = []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            jax.block_until_ready(run(*args, **kwargs))
-            times.append(time.perf_counter() - t0)
-        seen["t"], seen["n"] = min(times), kwargs["n_steps"]
-        return out
+    def spy(*args, **kwargs):
+        seen["args"], seen["kwargs"] = args, kwargs
+        return setup(*args, **kwargs)
 
-    _sweep._run_chunk = timed
+    loop = _sweep._loop_chunk
+
+    def spy_loop(*args, **kwargs):
+        seen["loop_kwargs"] = kwargs
+        return loop(*args, **kwargs)
+
+    _sweep._setup_chunk, _sweep._loop_chunk = spy, spy_loop
     try:
-        vb.sweep(beam, veh, factors, speed=speed, dt=1e-3, road=road, n_modes=12, chunk_size=len(factors),
-                 progress=False)
+        vb.sweep(beam, veh, factors, speed=10.0, dt=1e-3, road=road, n_modes=12, chunk_size=len(factors),
+                 progress=False, workers=1)
     finally:
-        _sweep._run_chunk = run
-    return seen["t"], seen["n"]
+        _sweep._setup_chunk, _sweep._loop_chunk = setup, loop
+    prepared = jax.block_until_ready(setup(*seen["args"], **seen["kwargs"]))
+    return (lambda: setup(*seen["args"], **seen["kwargs"])), (lambda: loop(*prepared, **seen["loop_kwargs"]))
 
 
 def main(argv=None):
@@ -55,15 +68,19 @@ def main(argv=None):
     beam = vb.Beam.uniform(**HALF_BEAM)
     veh = vb.HalfCar(**HALF_VEHICLE)
     road = _seed_road(jax.random.PRNGKey(0))
-    print("| chunk | chunk time (ms) | per crossing-step (ns) | fixed per crossing (ms) |")
+    n_steps = 2730
+    print("| chunk | set-up per crossing (ms) | loop alone per crossing-step (ns) |"
+          " two loops at once, per crossing-step (ns) |")
     print("|---|---|---|---|")
-    for chunk in args.chunk:
-        factors = np.asarray(1.0 - 0.3 * jax.random.uniform(jax.random.PRNGKey(1), (chunk, beam.n_elements)))
-        t_long, n_long = chunk_time(beam, veh, road, factors, 10.0, args.repeat)
-        t_short, n_short = chunk_time(beam, veh, road, factors, 40.0, args.repeat)
-        per_step = (t_long - t_short) / (n_long - n_short)
-        fixed = t_long - per_step * n_long
-        print(f"| {chunk} | {t_long * 1e3:.1f} | {per_step / chunk * 1e9:.0f} | {fixed / chunk * 1e3:.3f} |")
+    with ThreadPoolExecutor(2) as pool:
+        for chunk in args.chunk:
+            factors = np.asarray(1.0 - 0.3 * jax.random.uniform(jax.random.PRNGKey(1), (chunk, beam.n_elements)))
+            setup, loop = chunk_calls(beam, veh, road, factors)
+            t_setup = best(setup, args.repeat)
+            t_loop = best(loop, args.repeat)
+            t_two = best(lambda: [f.result() for f in [pool.submit(loop) for _ in range(2)]], args.repeat)
+            print(f"| {chunk} | {t_setup / chunk * 1e3:.3f} | {t_loop / (chunk * n_steps) * 1e9:.0f} |"
+                  f" {t_two / (2 * chunk * n_steps) * 1e9:.0f} |")
 
 
 if __name__ == "__main__":

@@ -122,3 +122,16 @@ def test_block_elimination_equals_a_dense_solve_with_interior_support_spring_and
     # Both solves are backward stable: forward error ~ cond(K)·ε ≈ 1.6e4 · 2.2e-16, bounded at 1e-10.
     np.testing.assert_allclose(x[beam.free_dofs], ref, rtol=0, atol=1e-10 * np.abs(ref).max())
     assert np.all(x[free == 0] == 0.0)
+
+
+def test_node_block_product_equals_the_dense_matrix_product():
+    # The subspace step's M X by node blocks, against the assembled mass (all DOFs, per-element
+    # mass): the same sums in another order, so equal to round-off of the largest term.
+    from vbijax._beam import _element_mass, _mul_node_blocks, _node_blocks
+
+    beam = vb.Beam.from_elements(18.0, np.full(9, 2e11 * 0.05), np.linspace(3000.0, 5000.0, 9))
+    x = np.random.default_rng(1).standard_normal((beam.n_dof, 4))
+    blocks = _node_blocks(_element_mass(beam.mass_per_length, beam.element_length), np.ones(beam.n_dof))
+    got = np.asarray(_mul_node_blocks(*blocks, jnp.asarray(x).reshape(-1, 2, 4))).reshape(beam.n_dof, 4)
+    ref = np.asarray(beam.mass_matrix()) @ x
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13 * np.abs(ref).max())

@@ -3,9 +3,11 @@
 A sweep runs ``n_scenarios`` crossings that share the beam, the vehicle type
 and the integrator, and differ in stiffness factors, speed, selected vehicle
 parameters and the road realisation. Scenarios go through the simulator in
-chunks of ``chunk_size`` (bounded memory), each chunk one ``jit(vmap(·))``
-call whose batch axis is sharded over the local devices; only the requested
-output channels are kept per step. With ``store=PATH`` each finished chunk is
+chunks of ``chunk_size`` (bounded memory), each chunk two jitted calls (the
+``vmap``-ed set-up, then the time loop) whose batch axis is sharded over the
+local devices; on a CPU the time loops of ``workers`` chunks run side by side
+in threads, one core each. Only the requested output channels are kept per
+step. With ``store=PATH`` each finished chunk is
 written atomically (temporary file + rename) beside a manifest of the inputs,
 so an interrupted sweep resumes where it stopped and ends bit-identical to an
 uninterrupted one. In a multi-process job (``jax.distributed.initialize()``)
@@ -18,6 +20,8 @@ import dataclasses
 import hashlib
 import json
 import mmap
+import os
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from pathlib import Path
 
@@ -80,29 +84,21 @@ def _emitter(outputs, system, stepper, shapes_mid, shapes_pts, acceleration_outp
     return emit
 
 
-#: Largest modal basis stepped with the scenario axis last (see ``_run_chunk``).
+#: Largest modal basis stepped with the scenario axis last (see ``_loop_chunk``).
 TRAILING_MAX_MODES = 32
 
 
-@partial(jit, static_argnames=("integrator", "road_spec", "n_steps", "n_modes", "dtype", "outputs",
-                                   "checkpoint_every", "acceleration_output", "scenario_last",
-                                   "shared_drive"))
-def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors, speeds, vparams, keys, *,
-               integrator, road_spec, n_steps, n_modes, dtype, outputs, checkpoint_every,
-               acceleration_output, scenario_last, shared_drive):
-    """A chunk of crossings → dict of requested channels, (chunk, n_steps + 1, …) each.
+_SETUP_STATIC = ("integrator", "road_spec", "n_steps", "n_modes", "dtype", "scenario_last", "shared_drive")
+_LOOP_STATIC = ("integrator", "outputs", "checkpoint_every", "acceleration_output", "scenario_last", "shared_drive")
 
-    The set-up (modes, factorisation, start state) runs per scenario under
-    ``vmap``; then, with ``scenario_last`` (up to :data:`TRAILING_MAX_MODES`
-    bridge modes, decided by :func:`sweep`), every array moves its scenario
-    axis last and one time loop steps the whole chunk (see
-    :mod:`vbijax._small`), each operation an elementwise loop over scenarios. With more modes the loop itself is vmapped with a drive per
-    scenario (measured 85 against 47 crossings/s scenario-last with a shared
-    drive, all 99 modes of the seed beam). With ``shared_drive`` (one speed,
-    one road, the same axle spacing for all) the contact elements, shape
-    functions and road are computed once for the chunk. Module-level and
-    jitted on its static configuration, so that every chunk and every later
-    sweep of the same shapes reuses one compilation.
+@partial(jit, static_argnames=_SETUP_STATIC)
+def _setup_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors, speeds, vparams, keys, *,
+                 integrator, road_spec, n_steps, n_modes, dtype, scenario_last, shared_drive):
+    """A chunk's per-scenario set-up (modes, factorisation, start state, drive), ``vmap``-ed.
+
+    Returns ``(system, stepper, state0, shapes, rest)``; with
+    ``scenario_last`` every array has its scenario axis moved last (the
+    drive ``rest`` too unless ``shared_drive``, when it is one for all).
     """
 
     def setup(f, speed, vp, key):
@@ -117,19 +113,37 @@ def _run_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors
         shapes = interpolate(system.mode_shapes, pts, b.length, b.n_elements).astype(system.mode_shapes.dtype)
         return (system, stepper, state0, shapes), rest
 
+    per = None if shared_drive else 0
+    (system, stepper, state0, shapes), rest = jax.vmap(
+        setup, in_axes=(0, per, 0, per), out_axes=(0, per))(factors, speeds, vparams, keys)
+    if scenario_last:
+        system, stepper, state0, shapes = jax.tree_util.tree_map(
+            lambda a: jnp.moveaxis(a, 0, -1), (system, stepper, state0, shapes))
+        if not shared_drive:
+            rest = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), rest)  # (n_t, …, chunk)
+    return system, stepper, state0, shapes, rest
+
+
+@partial(jit, static_argnames=_LOOP_STATIC)
+def _loop_chunk(system, stepper, state0, shapes, rest, *, integrator, outputs, checkpoint_every,
+                acceleration_output, scenario_last, shared_drive):
+    """A chunk's time loop → dict of requested channels, (chunk, n_steps + 1, …) each.
+
+    With ``scenario_last`` (up to :data:`TRAILING_MAX_MODES` bridge modes,
+    decided by :func:`sweep`) one loop steps the whole chunk (see
+    :mod:`vbijax._small`), each operation an elementwise loop over
+    scenarios. With more modes the loop itself is vmapped with a drive per
+    scenario (measured 85 against 47 crossings/s scenario-last with a shared
+    drive, all 99 modes of the seed beam).
+    """
+
     def loop(system, stepper, state0, shapes, rest):
         emit = _emitter(outputs, system, stepper, shapes[:1], shapes[1:], acceleration_output)
         return integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
 
-    per = None if shared_drive else 0
-    (system, stepper, state0, shapes), rest = jax.vmap(
-        setup, in_axes=(0, per, 0, per), out_axes=(0, per))(factors, speeds, vparams, keys)
     if not scenario_last:
+        per = None if shared_drive else 0
         return jax.vmap(loop, in_axes=(0, 0, 0, 0, per))(system, stepper, state0, shapes, rest)
-    system, stepper, state0, shapes = jax.tree_util.tree_map(
-        lambda a: jnp.moveaxis(a, 0, -1), (system, stepper, state0, shapes))
-    if not shared_drive:
-        rest = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), rest)  # (n_t, …, chunk)
     hist = loop(system, stepper, state0, shapes, rest)
     return jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, -1, 0), hist)
 
@@ -214,6 +228,7 @@ def sweep(
     store=None,
     progress: bool = True,
     devices=None,
+    workers: int | None = None,
     checkpoint_every: int | None = 0,
     acceleration_output: str = "equilibrium",
 ) -> dict:
@@ -233,6 +248,8 @@ def sweep(
     ``chunk_size`` scenarios per call (memory ∝ chunk_size; 128–512 keep a
     step's working set in a 2 MB L2 cache with 12 modes); a chunk is padded
     up to a multiple of the device count and the padding dropped.
+    ``workers``: chunks whose time loops run at once in threads (default: the
+    CPU cores on a single CPU device, else 1); the results do not depend on it.
     ``checkpoint_every`` as in :func:`~vbijax.simulate`, default 0 (one
     plain scan: a sweep is forward-only, and the blocks of the reverse-mode
     checkpointing cost ~20 % of a forward step). ``store``: directory for a
@@ -311,6 +328,7 @@ def sweep(
 
     devs = list(jax.local_devices() if devices is None else devices)
     n_dev = len(devs)
+    workers = _check_workers(workers, devs)
     padded_chunk = -(-min(chunk_size, n) // n_dev) * n_dev
     n_chunks = -(-n // padded_chunk)
 
@@ -357,18 +375,22 @@ def sweep(
     t_grid = float(dt) * np.arange(n_steps + 1)
 
     mine = [i for i in range(n_chunks) if i % n_proc == proc]
+    todo = [i for i in mine if store_path is None or not _chunk_path(store_path, i).exists()]
     results, scratch = {}, {}
-    from tqdm.auto import tqdm
 
-    for i in tqdm(mine, desc="sweep", unit="chunk", disable=not progress):
-        if store_path is not None and _chunk_path(store_path, i).exists():
-            continue
-        lo, hi = i * padded_chunk, min((i + 1) * padded_chunk, n)
+    def setup(i):
+        lo = i * padded_chunk
         idx = np.minimum(np.arange(lo, lo + padded_chunk), n - 1)  # pad with the last scenario
         args = jax.device_put((factors[idx], {k: a[idx] for k, a in vparams.items()}), batch_sharding)
         speed_i, keys_i = (speeds[0], keys[0]) if shared_drive else jax.device_put((speeds[idx], keys[idx]),
                                                                                    batch_sharding)
-        out = jax.device_get(_run_chunk(*shared, args[0], speed_i, args[1], keys_i, **static_kw))
+        return jax.block_until_ready(_setup_chunk(*shared, args[0], speed_i, args[1], keys_i, **setup_kw))
+
+    def loop(prepared):
+        return jax.device_get(_loop_chunk(*prepared, **loop_kw))
+
+    def finish(i, out):
+        lo, hi = i * padded_chunk, min((i + 1) * padded_chunk, n)
         if store_path is not None:  # one scratch buffer per channel, reused by every chunk
             dest = {k: scratch.setdefault(k, _buffer(a.shape))[: hi - lo] for k, a in out.items()}
         else:
@@ -379,11 +401,53 @@ def sweep(
         if store_path is not None:
             _atomic_savez(_chunk_path(store_path, i), **dest)
 
+    from tqdm.auto import tqdm
+
+    setup_kw = {k: static_kw[k] for k in _SETUP_STATIC}
+    loop_kw = {k: static_kw[k] for k in _LOOP_STATIC}
+    with tqdm(total=len(mine), initial=len(mine) - len(todo), desc="sweep", unit="chunk",
+              disable=not progress) as bar, ThreadPoolExecutor(max_workers=workers) as pool:
+        # Waves of `workers` chunks: their set-ups one after the other, then their time loops side
+        # by side, one thread each, while this thread writes out the wave before. Set-ups run alone
+        # because two at once were slower than one after the other (5300 against 2900-3500
+        # scenarios/s) and because jaxlib 0.10's batched LAPACK kernels (Cholesky, triangular
+        # solves) wait on XLA's thread pool from inside it, so that two at once can wedge. Each
+        # chunk's numbers are those of the chunk run alone; memory stays ∝ 2 × workers × chunk_size.
+        done = []
+        for w in range(0, len(todo), workers):
+            wave = todo[w:w + workers]
+            prepared = [setup(i) for i in wave]
+            futures = [pool.submit(loop, prep) for prep in prepared]
+            del prepared
+            for i, out in done:
+                finish(i, out)
+                bar.update()
+            done = [(i, fut.result()) for i, fut in zip(wave, futures)]
+        for i, out in done:
+            finish(i, out)
+            bar.update()
+
     if n_proc > 1:
         multihost_utils.sync_global_devices("vbijax.sweep")
     if store_path is not None:
         return load_sweep(store_path)
     return {**{k: results[k] for k in outputs}, "t": t_grid, "n_samples": n_samples}
+
+
+def _check_workers(workers, devs) -> int:
+    """Chunks whose time loops run at once: ``workers``, or by default one per CPU core on a single CPU device.
+
+    XLA runs a program's time loop on one core at a time; two programs
+    called from two threads run side by side (two chunk loops of the seed
+    half car took 127 ms together against 155 ms for one alone on the 2-core
+    development machine). On accelerators, and with several host devices
+    (already one program per device), the default is 1.
+    """
+    if workers is None:
+        if len(devs) == 1 and devs[0].platform == "cpu":
+            return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+        return 1
+    return v.check_int("workers", workers, 1)
 
 
 def _mask_after_end(a, counts):
