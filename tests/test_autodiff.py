@@ -125,3 +125,41 @@ def dataclasses_replace_mass(veh, m):
     import dataclasses
 
     return dataclasses.replace(veh, body_mass=m)
+
+
+def _eigh_output_shapes(fun, *args):
+    text = str(jax.make_jaxpr(fun)(*args))
+    return [line for line in text.splitlines() if "eigh[" in line]
+
+
+def test_undamaged_modes_are_constants_of_a_concrete_beam_and_computed_when_traced(small_beam, hc_vehicle):
+    # The subspace step (4 modes, 16 vectors) starts from the undamaged modes, an eigensolve of
+    # all 24 free DOFs: a program that closes over the beam gets them as constants, one that
+    # takes the beam as an argument computes them; both give the same crossing.
+    f0 = vb.zone_factors(small_beam, 8.0, 12.0, 0.2)
+
+    def acc(beam, f):
+        return vb.simulate(beam.with_stiffness_factors(f), hc_vehicle, speed=12.0, dt=2e-3, n_modes=4,
+                           duration=2.0).vehicle_acceleration
+
+    full = "f64[24,24]"
+    assert not any(full in line for line in _eigh_output_shapes(lambda f: acc(small_beam, f), f0))
+    assert any(full in line for line in _eigh_output_shapes(acc, small_beam, f0))
+    closed, traced = jax.jit(lambda f: acc(small_beam, f))(f0), jax.jit(acc)(small_beam, f0)
+    np.testing.assert_allclose(closed, traced, rtol=0, atol=1e-10 * float(jnp.max(jnp.abs(traced))))
+
+
+def test_gradient_wrt_flexural_rigidity_through_the_subspace_step(small_beam, hc_vehicle):
+    # EI traced: the undamaged modes (subspace start, Rayleigh coefficients) are differentiated too.
+    import dataclasses
+
+    def loss(scale):
+        beam = dataclasses.replace(small_beam, flexural_rigidity=small_beam.flexural_rigidity * scale)
+        res = vb.simulate(beam, hc_vehicle, speed=12.0, dt=2e-3, n_modes=4)
+        return jnp.sum(res.vehicle_acceleration**2) * 2e-3
+
+    fun = jax.jit(loss)
+    g = float(jax.grad(fun)(1.0))
+    # Fourth-order stencil: truncation ~h⁴ = 1e-12, evaluation noise ~1e-11/h = 1e-8 relative.
+    fd = float(_central(lambda x: fun(x[0]), jnp.ones(1), 0, 1e-3))
+    assert g == pytest.approx(fd, rel=1e-6)

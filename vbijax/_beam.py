@@ -9,6 +9,7 @@ consistent mass ``ml/420·[156, 22l, 54, −13l; …]``.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 from functools import partial
@@ -291,21 +292,25 @@ class Beam:
         a fraction of a full eigensolve, and that part is shared by every
         damage scenario of a ``vmap``.
         """
+        if method not in ("auto", "eigh"):
+            raise ValueError(f"method: must be 'auto' or 'eigh', got {method!r}")
+        return self._modes(n_modes, method)
+
+    def _modes(self, n_modes, method="auto", undamaged=None):
+        """:meth:`modes`; ``undamaged``: this beam's :func:`undamaged_eigen`, when already at hand."""
         n_free = self.free_dofs.size
         n = n_free if n_modes is None else n_modes
         p = 2 * n + 8
-        if method not in ("auto", "eigh"):
-            raise ValueError(f"method: must be 'auto' or 'eigh', got {method!r}")
         if method == "eigh" or p >= n_free:
             omega2, phi = self._eigen()
         else:
-            omega2, phi = self._subspace_modes(n, p)
+            omega2, phi = self._subspace_modes(n, p, undamaged)
         return jnp.sqrt(jnp.maximum(omega2[:n], 0.0)), phi[:, :n]
 
-    def _subspace_modes(self, n, p):
+    def _subspace_modes(self, n, p, undamaged=None):
         free = np.zeros(self.n_dof)
         free[self.free_dofs] = 1.0
-        _, phi0 = self._eigen(self.flexural_rigidity)
+        _, phi0 = self._eigen(self.flexural_rigidity) if undamaged is None else undamaged
         m = self.mass_matrix()
         y = (m @ phi0[:, :p]) * free[:, None]  # M Φ₀ on the free DOFs
         diag, upper = _node_blocks(self._element_stiffnesses(), free)
@@ -343,7 +348,10 @@ class Beam:
         ``C = α_R M + β_R K``. The coefficients are a property of the material
         and stay those of the healthy beam when stiffness factors change.
         """
-        omega2, _ = self._eigen(self.flexural_rigidity)
+        return self._rayleigh_coefficients()
+
+    def _rayleigh_coefficients(self, undamaged=None):
+        omega2, _ = self._eigen(self.flexural_rigidity) if undamaged is None else undamaged
         w1 = jnp.sqrt(omega2[0])
         w2 = jnp.sqrt(omega2[1]) if omega2.shape[0] > 1 else w1
         alpha = self.damping_ratio * 2.0 * w1 * w2 / (w1 + w2)
@@ -359,6 +367,36 @@ class Beam:
         f = jnp.zeros(self.n_dof).at[2 * e + jnp.arange(4)].add(-force * n)
         d = jnp.zeros(self.n_dof).at[free].set(jnp.linalg.solve(k, f[free]))
         return interpolate(d[:, None], jnp.atleast_1d(jnp.asarray(x, float)), self.length, self.n_elements)[:, 0]
+
+
+_UNDAMAGED_CACHE: collections.OrderedDict = collections.OrderedDict()
+
+
+def undamaged_eigen(beam: Beam):
+    """The undamaged beam's ``(ω² (n_free,), Φ (n_dof, n_free))`` as constants, or ``None``.
+
+    Every crossing needs them (the Rayleigh coefficients, and the start of
+    the subspace step): an eigensolve of all free DOFs, 1.2 ms of a warm
+    1.5 ms set-up of the seed half car. Where the beam's undamaged fields
+    are concrete numbers, even while a caller's ``jit`` traces, they are
+    computed here once per distinct beam (a few kept) and enter the
+    caller's compiled program as constants (vbijax's own top-level jits take
+    them as arguments). Where any is traced (``grad`` or ``vmap``
+    over EI, mass, supports), returns ``None`` and the program computes them.
+    The stiffness factors play no part.
+    """
+    leaves, treedef = jax.tree_util.tree_flatten(dataclasses.replace(beam, stiffness_factors=None))
+    if not v.is_concrete(leaves):
+        return None
+    arrays = [np.asarray(leaf) for leaf in leaves]
+    key = (treedef, tuple((a.dtype.str, a.shape, a.tobytes()) for a in arrays))
+    if key not in _UNDAMAGED_CACHE:
+        with jax.ensure_compile_time_eval():
+            _UNDAMAGED_CACHE[key] = beam._eigen(beam.flexural_rigidity)
+        while len(_UNDAMAGED_CACHE) > 8:
+            _UNDAMAGED_CACHE.popitem(last=False)
+    _UNDAMAGED_CACHE.move_to_end(key)
+    return _UNDAMAGED_CACHE[key]
 
 
 def _node_blocks(element_matrices, free):

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _validate as v
-from ._beam import Beam, hermite, interpolate, locate
+from ._beam import Beam, hermite, interpolate, locate, undamaged_eigen
 from ._compile import jit
 from ._contact import LinearContact, solve_axle_forces
 from ._small import matvec, rpad
@@ -267,10 +267,10 @@ def _drive(beam, moving, road, t):
     return x, {"element": elem, "shape": shape, "road": r, "road_rate": rd}
 
 
-def build_system(beam: Beam, moving, contact, gravity, n_modes) -> CoupledSystem:
-    """Assemble the coupled system (traceable)."""
-    omega, phi = beam.modes(n_modes)
-    alpha_r, beta_r = beam.rayleigh_coefficients()
+def build_system(beam: Beam, moving, contact, gravity, n_modes, undamaged=None) -> CoupledSystem:
+    """Assemble the coupled system (traceable); ``undamaged`` as :func:`~vbijax._beam.undamaged_eigen` gives it."""
+    omega, phi = beam._modes(n_modes, undamaged=undamaged)
+    alpha_r, beta_r = beam._rayleigh_coefficients(undamaged)
     lins = [mv.vehicle.as_linear() for mv in moving]
     loads, solved, forced, a0 = [], [], [], 0
     for mv, lin in zip(moving, lins):
@@ -325,16 +325,18 @@ def _cast(tree, dtype):
     return jax.tree_util.tree_map(cast, tree)
 
 
-def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes, dtype=None):
+def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes, dtype=None, undamaged=None):
     """Everything the time loop needs, built once outside it (traceable).
 
     The modal decomposition and the static start are always computed in
     float64; with ``dtype=float32`` only the time loop runs in float32 (its
     modal coordinates and equilibrium-relative vehicle DOFs are well scaled,
     whereas a float32 eigensolve of the beam would not resolve mode 1).
+    ``undamaged``: the undamaged beam's eigenpairs where already at hand
+    (:func:`~vbijax._beam.undamaged_eigen`), else computed here.
     Returns ``(system, stepper, state0, rest, t, x, drive)``.
     """
-    system = build_system(beam, moving, contact, gravity, n_modes)
+    system = build_system(beam, moving, contact, gravity, n_modes, undamaged)
     t = dt * jnp.arange(n_steps + 1)
     x, drive = _drive(beam, moving, road, t)
     first = jax.tree_util.tree_map(lambda a: a[0], drive)
@@ -412,11 +414,11 @@ def check_acceleration_output(value) -> str:
 
 @partial(jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
                                    "acceleration_output"))
-def _run(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes, dtype=None,
+def _run(beam, moving, road, contact, dt, gravity, undamaged, *, integrator, n_steps, n_modes, dtype=None,
          checkpoint_every=None, acceleration_output="equilibrium") -> Result:
     system, stepper, state0, rest, t, x, drive = prepare(
         beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
-        dtype=dtype)
+        dtype=dtype, undamaged=undamaged)
 
     def emit(s):
         # Inside the loop, so that a caller who keeps only accelerations stores
@@ -519,7 +521,7 @@ def simulate(
     if checkpoint_every is not None:
         v.check_int("checkpoint_every", checkpoint_every, 0)
     check_acceleration_output(acceleration_output)
-    return _run(beam, moving, road, contact, v.as_float(dt), v.as_float(gravity),
+    return _run(beam, moving, road, contact, v.as_float(dt), v.as_float(gravity), undamaged_eigen(beam),
                 integrator=integrator, n_steps=n_steps, n_modes=n_modes, dtype=dtype,
                 checkpoint_every=checkpoint_every, acceleration_output=acceleration_output)
 

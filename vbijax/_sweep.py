@@ -31,7 +31,7 @@ import numpy as np
 from jax.experimental import multihost_utils
 
 from . import _validate as v
-from ._beam import Beam, interpolate
+from ._beam import Beam, interpolate, undamaged_eigen
 from ._compile import jit
 from ._contact import LinearContact
 from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
@@ -92,7 +92,7 @@ _SETUP_STATIC = ("integrator", "road_spec", "n_steps", "n_modes", "dtype", "scen
 _LOOP_STATIC = ("integrator", "outputs", "checkpoint_every", "acceleration_output", "scenario_last", "shared_drive")
 
 @partial(jit, static_argnames=_SETUP_STATIC)
-def _setup_chunk(beam, vehicle, road, contact, start, dt, gravity, points, factors, speeds, vparams, keys, *,
+def _setup_chunk(beam, vehicle, road, contact, start, dt, gravity, points, undamaged, factors, speeds, vparams, keys, *,
                  integrator, road_spec, n_steps, n_modes, dtype, scenario_last, shared_drive):
     """A chunk's per-scenario set-up (modes, factorisation, start state, drive), ``vmap``-ed.
 
@@ -108,7 +108,7 @@ def _setup_chunk(beam, vehicle, road, contact, start, dt, gravity, points, facto
         moving = (MovingVehicle(veh, speed, start, 0.0),)
         system, stepper, state0, rest, *_ = prepare(
             b, moving, prof, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
-            dtype=dtype)
+            dtype=dtype, undamaged=undamaged)
         pts = jnp.concatenate([jnp.atleast_1d(b.length / 2), points])
         shapes = interpolate(system.mode_shapes, pts, b.length, b.n_elements).astype(system.mode_shapes.dtype)
         return (system, stepper, state0, shapes), rest
@@ -362,7 +362,7 @@ def sweep(
     mesh = jax.sharding.Mesh(np.array(devs), ("batch",))
     batch_sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     shared = (beam, vehicle, road if isinstance(road, Profile) else None, contact, -float(approach_length),
-              v.as_float(dt), v.as_float(gravity), jnp.asarray(points))
+              v.as_float(dt), v.as_float(gravity), jnp.asarray(points), undamaged_eigen(beam))
     static_kw = dict(integrator=integrator, road_spec=road if isinstance(road, RandomRoad) else None,
                      n_steps=n_steps, n_modes=n_modes, dtype=dtype, outputs=outputs,
                      checkpoint_every=checkpoint_every, acceleration_output=acceleration_output)
