@@ -13,7 +13,6 @@ Run: ``python benchmarks/sweep_breakdown.py [--chunk 128 256 512]``.
 from __future__ import annotations
 
 import argparse
-import time
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
@@ -24,15 +23,7 @@ import numpy as np  # noqa: E402
 import vbijax as vb  # noqa: E402
 from vbijax import _sweep  # noqa: E402
 from vbijax._verify import HALF_BEAM, HALF_VEHICLE, _seed_road  # noqa: E402
-
-
-def best(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - t0)
-    return min(times)
+from throughput import best_of as best  # noqa: E402  (this script's folder is on sys.path)
 
 
 def chunk_calls(beam, veh, road, factors):
