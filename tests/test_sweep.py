@@ -240,8 +240,9 @@ _THREADS = textwrap.dedent("""
 
 def test_parallel_chunks_identical_to_serial_and_never_wedge():
     # Chunks of 64 scenarios with 12 modes: the Rayleigh–Ritz step's batched Cholesky is big
-    # enough that jaxlib splits it over XLA's thread pool, which wedged two chunks run at once
-    # (see vbijax._beam._MAP_RITZ). In a subprocess, so that a wedge fails the test.
+    # enough that jaxlib splits it over XLA's thread pool, which can wedge when two chunks' set-ups
+    # run at once (the waves of vb.sweep run them one by one). In a subprocess, so that a wedge
+    # fails the test instead of hanging the suite.
     script = _THREADS.format(tests=str(Path(__file__).parent))
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr
