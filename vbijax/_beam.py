@@ -204,7 +204,7 @@ class Beam:
         return dataclasses.replace(self, stiffness_factors=f)
 
     def _check_stable(self) -> None:
-        omega2 = np.asarray(self._eigen(self.flexural_rigidity)[0])
+        omega2 = np.asarray(undamaged_eigen(self)[0])  # cached: the first crossing reuses it
         if omega2[0] <= 1e-12 * max(omega2[-1], 1.0):
             raise ValueError(
                 "supports: the beam is a mechanism (a rigid-body mode is left free); "
@@ -386,7 +386,8 @@ def undamaged_eigen(beam: Beam):
     over EI, mass, supports), returns ``None`` and the program computes them.
     The stiffness factors play no part.
     """
-    leaves, treedef = jax.tree_util.tree_flatten(dataclasses.replace(beam, stiffness_factors=None))
+    undamaged = dataclasses.replace(beam, stiffness_factors=None)
+    leaves, treedef = jax.tree_util.tree_flatten(undamaged)
     if not v.is_concrete(leaves):
         return None
     arrays = [np.asarray(leaf) for leaf in leaves]
@@ -394,7 +395,6 @@ def undamaged_eigen(beam: Beam):
     if key not in _UNDAMAGED_CACHE:
         # Called as a compiled executable it runs now, also while a caller traces: under
         # jax.ensure_compile_time_eval the same computation took 2.1 s op by op, compiled 0.4 s once.
-        undamaged = dataclasses.replace(beam, stiffness_factors=None)
         _UNDAMAGED_CACHE[key] = _undamaged_program.lower(undamaged).compile()(undamaged)
         while len(_UNDAMAGED_CACHE) > 8:
             _UNDAMAGED_CACHE.popitem(last=False)
