@@ -363,15 +363,16 @@ def sweep(
     batch_sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     shared = (beam, vehicle, road if isinstance(road, Profile) else None, contact, -float(approach_length),
               v.as_float(dt), v.as_float(gravity), jnp.asarray(points), undamaged_eigen(beam))
-    static_kw = dict(integrator=integrator, road_spec=road if isinstance(road, RandomRoad) else None,
-                     n_steps=n_steps, n_modes=n_modes, dtype=dtype, outputs=outputs,
-                     checkpoint_every=checkpoint_every, acceleration_output=acceleration_output)
     # One drive (contact elements, shape functions, road) for every scenario when they share it and
     # the scenario axis goes last (vmapped, a gather from shared indices was measured 2× slower).
     scenario_last = (beam.free_dofs.size if n_modes is None else n_modes) <= TRAILING_MAX_MODES
     shared_drive = bool(scenario_last and np.all(speeds == speeds[0]) and not isinstance(road, RandomRoad)
                         and offsets.ndim == 1)
-    static_kw.update(scenario_last=scenario_last, shared_drive=shared_drive)
+    layout = dict(scenario_last=scenario_last, shared_drive=shared_drive)
+    setup_kw = dict(integrator=integrator, road_spec=road if isinstance(road, RandomRoad) else None,
+                    n_steps=n_steps, n_modes=n_modes, dtype=dtype, **layout)
+    loop_kw = dict(integrator=integrator, outputs=outputs, checkpoint_every=checkpoint_every,
+                   acceleration_output=acceleration_output, **layout)
     t_grid = float(dt) * np.arange(n_steps + 1)
 
     mine = [i for i in range(n_chunks) if i % n_proc == proc]
@@ -403,8 +404,6 @@ def sweep(
 
     from tqdm.auto import tqdm
 
-    setup_kw = {k: static_kw[k] for k in _SETUP_STATIC}
-    loop_kw = {k: static_kw[k] for k in _LOOP_STATIC}
     with tqdm(total=len(mine), initial=len(mine) - len(todo), desc="sweep", unit="chunk",
               disable=not progress) as bar, ThreadPoolExecutor(max_workers=workers) as pool:
         # Waves of `workers` chunks: their set-ups one after the other, then their time loops side
@@ -413,19 +412,20 @@ def sweep(
         # scenarios/s) and because jaxlib 0.10's batched LAPACK kernels (Cholesky, triangular
         # solves) wait on XLA's thread pool from inside it, so that two at once can wedge. Each
         # chunk's numbers are those of the chunk run alone; memory stays ∝ 2 × workers × chunk_size.
+        def write_out(done):
+            for i, out in done:
+                finish(i, out)
+                bar.update()
+
         done = []
         for w in range(0, len(todo), workers):
             wave = todo[w:w + workers]
             prepared = [setup(i) for i in wave]
             futures = [pool.submit(loop, prep) for prep in prepared]
-            del prepared
-            for i, out in done:
-                finish(i, out)
-                bar.update()
+            del prepared  # each set-up's arrays go as soon as its loop has run
+            write_out(done)
             done = [(i, fut.result()) for i, fut in zip(wave, futures)]
-        for i, out in done:
-            finish(i, out)
-            bar.update()
+        write_out(done)
 
     if n_proc > 1:
         multihost_utils.sync_global_devices("vbijax.sweep")
