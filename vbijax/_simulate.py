@@ -369,10 +369,10 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
     mode stores (forward runs are unaffected): ``checkpoint_every = 0``
     every intermediate of every step; ``1`` only each step's state (the
     step is rematerialised under ``jax.checkpoint`` in the reverse pass:
-    fewer, larger reverse operations, measured 3.1–3.4× the forward time against
-    3.9× when everything is stored, seed half car with 12 modes); ``b ≥ 2``
-    one state per block of b steps (each block recomputed, then stepped back:
-    memory n/b + b states, ~4× the forward time). ``None``: see
+    fewer, larger reverse operations; seed half car with 12 modes, gradient
+    over the 50 factors 18–22 ms against 25 ms when everything is stored);
+    ``b ≥ 2`` one state per block of b steps (each block recomputed, then
+    stepped back: memory n/b + b states; 26 ms for b = 50). ``None``: see
     :func:`auto_checkpoint`.
     """
     n = jax.tree_util.tree_leaves(rest)[0].shape[0]
