@@ -46,12 +46,6 @@ DEFAULT_REGULARISATION = Regularisation(l2=25.0, tv=20.0, l1=50.0)
 DEFAULT_N_MODES = 24
 
 
-def _nuisance_objective(problem_and_damage, params):
-    """The objective with the damage held at the given free variables (calibration stage)."""
-    problem, damage = problem_and_damage
-    return objective(problem, {**params, "damage": damage})
-
-
 def _best_start(trace) -> int:
     """Index of the start with the lowest finite final objective."""
     return int(np.argmin(np.where(np.isfinite(trace.values), trace.values, np.inf)))
@@ -331,19 +325,25 @@ def identify(
         # jointly from the nominal vehicle, the damage field absorbs the vehicle error
         # first (every element loses stiffness to mimic a softer suspension) and L-BFGS
         # stalls in that local minimum; a calibrated vehicle leaves only the damage.
-        h_nat, slices, _, _ = gauss_newton(problem, problem.natural_from_free({"damage": healthy, **nuisance}))
+        # The damage is held by a preconditioner that is zero on it, and the stage runs
+        # as the first of the fit's starts (the others inactive), so that it runs the
+        # fit's compiled step instead of compiling its own.
+        x_cal = {"damage": healthy, **nuisance}
+        h_nat, slices, _, _, _ = gauss_newton(problem, problem.natural_from_free(x_cal))
         n_damage = slices["damage"].stop  # "damage" sorts first among the keys
-        c = inverse_sqrt(h_nat[n_damage:, n_damage:])
-        stage = minimise(_nuisance_objective, (problem, healthy), {k: v[None] for k, v in nuisance.items()},
-                         optimizer, precondition=(nuisance, c), progress=progress, desc="calibrate")
-        nuisance = {k: v[0] for k, v in stage.params.items()}
+        c = np.zeros_like(h_nat)
+        c[n_damage:, n_damage:] = inverse_sqrt(h_nat[n_damage:, n_damage:])
+        stage = minimise(objective, problem, {k: jnp.stack([v] * n_starts) for k, v in x_cal.items()}, optimizer,
+                         precondition=(x_cal, c), active=[True] + [False] * (n_starts - 1), progress=progress,
+                         desc="calibrate")
+        nuisance = {k: v[0] for k, v in stage.params.items() if k != "damage"}
     bumps = [None] + [int(round((j - 0.5) * basis.n_basis / (n_starts - 1))) for j in range(1, n_starts)]
     damage0 = jnp.stack([basis.initial(0.01, bump=b) for b in bumps])
     params0 = {"damage": damage0, **{k: jnp.stack([v] * n_starts) for k, v in nuisance.items()}}
     # Precondition with the Gauss–Newton Hessian at the near-healthy start,
     # in the free variables (the natural → free map is diagonal).
     x_ref = jax.tree_util.tree_map(lambda a: a[0], params0)
-    h_nat, _, _, _ = gauss_newton(problem, problem.natural_from_free(x_ref))
+    h_nat, _, _, _, _ = gauss_newton(problem, problem.natural_from_free(x_ref))
     d = np.asarray(flatten(problem.natural_slope(x_ref)))
     c = inverse_sqrt(d[:, None] * h_nat * d[None, :])
     trace = minimise(objective, problem, params0, optimizer, precondition=(x_ref, c), progress=progress)
@@ -377,8 +377,6 @@ def identify(
             n_iter = int(trace.iterations[best] + again.iterations[best])
     nat = problem.natural_from_free(free)
     factors = np.asarray(problem.factors(nat))
-    blocks = problem.residual_blocks(nat)
-    chi2 = tuple(float(np.mean(np.asarray(b) ** 2)) for b in blocks)
 
     post = None
     std = lower = upper = None
@@ -387,6 +385,9 @@ def identify(
         post = laplace(problem, nat, level=level, rescale=[not g for g in given])
         std, lower, upper = post.std, post.lower, post.upper
         noise = tuple(s * k for s, k in zip(sigmas, post.noise_scale))
+        chi2 = post.chi2_per_datum  # from the linearisation's residuals: no separate simulation
+    else:
+        chi2 = tuple(float(np.mean(np.asarray(b) ** 2)) for b in problem.residual_blocks(nat))
 
     vehicles_out = problem.vehicle_models(nat)
     estimates = []

@@ -10,13 +10,15 @@ large body (three 2 700-step passes) it wedged the XLA CPU runtime of JAX
 0.10 under XLA's default CPU options; with vbijax's
 (:data:`vbijax.CPU_COMPILER_OPTIONS`) it runs, but the vehicle-off
 benchmark took 183 s against 84 s mapped. The final objective values are
-evaluated with ``vmap``. A start stops when its objective decreased by
+those L-BFGS's line search computed at the final points (Adam's are evaluated
+with ``vmap``). A start stops when its objective decreased by
 less than ``tol`` over the last ``patience`` iterations (or went non-finite,
 when it is reset to its last finite point, or, with ``Optimizer.prune``, when
 it cannot catch up with the best start at its pace); from then on it is
 frozen and skipped (a ``lax.cond`` in the mapped step: no simulation). The
 step takes the problem as an argument, so repeated identifications with the
-same shapes reuse the compiled code.
+same shapes reuse the compiled code, and so does a stage that runs fewer
+starts (``active``) or holds some unknowns (a singular preconditioner).
 
 Preconditioning: given a point ``x₀`` and a matrix ``C`` (P × P), the starts
 are moved to whitened variables ``ξ`` with ``x = x₀ + C ξ``. With ``C =
@@ -195,12 +197,17 @@ def _select(mask, a, b):
     return jax.tree_util.tree_map(lambda x, y: jnp.where(sel.reshape((-1,) + (1,) * (x.ndim - 1)), x, y), a, b)
 
 
-def minimise(fun, problem, params0, settings: Optimizer, *, precondition=None, progress: bool = True,
+def minimise(fun, problem, params0, settings: Optimizer, *, precondition=None, active=None, progress: bool = True,
              desc: str = "identify") -> Trace:
     """Minimise ``fun(problem, params)`` from each start in ``params0`` (leading axis) in parallel.
 
     ``params`` is a dict of arrays. ``precondition``: optional ``(x0, C)``
-    with ``x0`` a dict like one start and ``C`` (P, P) (module docstring).
+    with ``x0`` a dict like one start and ``C`` (P, P) (module docstring); a
+    singular ``C`` holds the combinations in its null space at ``x0`` (the
+    starts are projected onto its range). ``active``: optional (n_starts,)
+    bools; an inactive start is never evaluated and ends with objective
+    ``inf`` (a stage can then run in the compiled step of a call with more
+    starts).
     """
     n_starts = jax.tree_util.tree_leaves(params0)[0].shape[0]
     if precondition is not None:
@@ -212,12 +219,15 @@ def minimise(fun, problem, params0, settings: Optimizer, *, precondition=None, p
             raise ValueError(f"precondition: C must be ({origin.size}, {origin.size}), got {c.shape}")
         w = Whitened(problem, origin, c, fun, lay)
         starts = jax.vmap(flatten)(params0) - origin[None, :]
-        xi0 = jnp.linalg.solve(c, starts.T).T
-        tr = minimise(_whitened_objective, w, xi0, settings, progress=progress, desc=desc)
+        xi0 = jnp.linalg.lstsq(c, starts.T)[0].T
+        tr = minimise(_whitened_objective, w, xi0, settings, active=active, progress=progress, desc=desc)
         return dataclasses.replace(tr, params=jax.vmap(w.params)(tr.params))
+    active = np.ones(n_starts, bool) if active is None else np.asarray(active, bool)
+    if active.shape != (n_starts,) or not active.any():
+        raise ValueError(f"active: must be {n_starts} bools with at least one True, got {active!r}")
     params = params0
     state = _init(problem, params, fun=fun, settings=settings)
-    done = np.zeros(n_starts, bool)
+    done = ~active
     failed = np.zeros(n_starts, bool)
     failed_value = np.full(n_starts, np.inf)
     converged = np.zeros(n_starts, bool)
@@ -228,7 +238,7 @@ def minimise(fun, problem, params0, settings: Optimizer, *, precondition=None, p
     bar = tqdm(total=settings.max_iter, desc=desc, disable=not progress, leave=False)
     try:
         for it in range(settings.max_iter):
-            last = history[-1] if history else np.zeros(n_starts)
+            last = history[-1] if history else np.where(active, 0.0, np.inf)
             new_params, new_state, value = _step(problem, params, state, jnp.asarray(done), jnp.asarray(last),
                                                  fun=fun, settings=settings)
             value = np.array(value)
@@ -244,7 +254,8 @@ def minimise(fun, problem, params0, settings: Optimizer, *, precondition=None, p
             history.append(value)
             iterations[~done] = it + 1
             if it >= settings.patience:
-                decrease = history[-settings.patience - 1] - value
+                with np.errstate(invalid="ignore"):  # inactive starts: inf − inf
+                    decrease = history[-settings.patience - 1] - value
                 newly = (~done) & (decrease < settings.tol)
                 converged |= newly
                 done |= newly
@@ -263,11 +274,18 @@ def minimise(fun, problem, params0, settings: Optimizer, *, precondition=None, p
                 break
     finally:
         bar.close()
-    final = np.asarray(_values(problem, params, fun=fun))
-    bad = ~np.isfinite(final)
+    if settings.method == "lbfgs":
+        # The zoom line search keeps the objective at its accepted point, i.e. at the
+        # final params (a separate evaluation would compile one more program).
+        final = np.array(optax.tree_utils.tree_get(state, "value"))
+    else:
+        final = np.array(_values(problem, params, fun=fun))
+    final[~active] = np.inf
+    final[failed] = failed_value[failed]
+    bad = ~np.isfinite(final) & active & ~failed
     if np.any(bad):
         # The last step of a start still running diverged: keep its previous point.
         params = _select(bad, last_good, params)
-        final = np.asarray(_values(problem, params, fun=fun))
+        final[bad] = history[-1][bad]
     history.append(final)
     return Trace(params, final, np.asarray(history), iterations, converged, pruned)

@@ -59,7 +59,9 @@ class Posterior:
     interval of level ``level`` of the stiffness factors; ``factor_covariance``
     (n_elements, n_elements); ``covariance`` (P, P) of the natural unknowns in
     the order of ``slices`` (name → slice); ``noise_scale``: per pass, the
-    factor (n_ch,) applied to the noise levels (1 where they were given).
+    factor (n_ch,) applied to the noise levels (1 where they were given);
+    ``chi2_per_datum``: per pass, the mean squared weighted residual at the
+    optimum with the noise levels given to it.
     """
 
     std: np.ndarray
@@ -70,6 +72,7 @@ class Posterior:
     covariance: np.ndarray
     slices: dict
     noise_scale: tuple
+    chi2_per_datum: tuple
 
     def block_std(self, name: str) -> np.ndarray:
         """Posterior standard deviations of one group of natural unknowns."""
@@ -85,9 +88,10 @@ def gauss_newton(problem: Problem, nat: dict, rescale=None):
     """Gauss–Newton Hessian ``JᵀJ + ∇²R`` at ``nat`` (P, P), natural unknowns, keys sorted.
 
     ``rescale``: per pass, whether to re-estimate its noise from the
-    residuals (``None``: no pass). Returns ``(H, slices, noise_scale, G)``
+    residuals (``None``: no pass). Returns ``(H, slices, noise_scale, G, chi2)``
     with ``slices`` name → slice of the flat unknowns, ``noise_scale`` per
-    pass (n_ch,) and ``G = ∂f/∂u`` (n_elements, n_basis).
+    pass (n_ch,), ``G = ∂f/∂u`` (n_elements, n_basis) and ``chi2`` per pass
+    the mean squared weighted residual (before any rescaling).
     """
     r, jac, hess, g = _linearise(problem, nat)
     r = np.asarray(r)
@@ -101,7 +105,7 @@ def gauss_newton(problem: Problem, nat: dict, rescale=None):
     # Rows of each pass and channel (blocks are raveled row-major: channel fastest).
     rescale = (False,) * len(problem.passes) if rescale is None else tuple(rescale)
     scale_rows = np.ones(r.size)
-    noise_scale = []
+    noise_scale, chi2 = [], []
     start = 0
     for info, do in zip(problem.passes, rescale):
         n_ch = len(info.channels)
@@ -111,10 +115,11 @@ def gauss_newton(problem: Problem, nat: dict, rescale=None):
         s = np.where(s > 0, s, 1.0)
         scale_rows[start:start + m * n_ch] = np.tile(1.0 / s, m)
         noise_scale.append(s)
+        chi2.append(float(np.mean(block**2)))
         start += m * n_ch
     j = j * scale_rows[:, None]
     h = j.T @ j + 0.5 * (h_prior + h_prior.T)
-    return 0.5 * (h + h.T), slices, tuple(noise_scale), np.asarray(g)
+    return 0.5 * (h + h.T), slices, tuple(noise_scale), np.asarray(g), tuple(chi2)
 
 
 def inverse_sqrt(h, floor: float = 1e-10):
@@ -133,7 +138,7 @@ def laplace(problem: Problem, nat: dict, *, level: float = 0.9, rescale=None) ->
     if not 0.0 < level < 1.0:
         raise ValueError(f"level: must lie in (0, 1), got {level!r}")
     rescale = (True,) * len(problem.passes) if rescale is None else tuple(rescale)
-    h, slices, noise_scale, g = gauss_newton(problem, nat, rescale)
+    h, slices, noise_scale, g, chi2 = gauss_newton(problem, nat, rescale)
     w, v = np.linalg.eigh(h)
     w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-300))
     cov = (v / w) @ v.T
@@ -145,4 +150,4 @@ def laplace(problem: Problem, nat: dict, *, level: float = 0.9, rescale=None) ->
     lo_bound = float(problem.basis.lower)
     lower = np.clip(f - z * std, lo_bound, 1.0)
     upper = np.clip(f + z * std, lo_bound, 1.0)
-    return Posterior(std, lower, upper, level, cov_f, cov, slices, noise_scale)
+    return Posterior(std, lower, upper, level, cov_f, cov, slices, noise_scale, chi2)

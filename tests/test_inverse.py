@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import inverse
+from inverse import _optimise
 import vbijax as vb
 
 from conftest import HC_VEHICLE
@@ -249,8 +250,12 @@ def test_a_wrong_vehicle_mass_is_calibrated_and_the_zone_still_found(small_beam,
     data = [inverse.synthetic_measurement(fine, vehicle, s, 2e-3, factors=truth, noise=0.05, key=k)
             for s, k in zip((8.0, 12.0), keys)]
     nominal = dataclasses.replace(vehicle, body_mass=vehicle.body_mass * 1.08)  # known to ±10 %
+    compiled = _optimise._step._cache_size()
     result = inverse.identify(small_beam, nominal, data, dt=2e-3, vehicle_estimate=("body_mass",), n_starts=1,
                               max_iter=60, progress=False)
+    # Calibration, fit and refit run one compiled optimiser step (the calibration holds the
+    # damage through its preconditioner instead of compiling an objective of its own).
+    assert _optimise._step._cache_size() - compiled <= 1
     mass, rel_std = result.vehicle_estimates[0]["body_mass"]
     # The body mass is what the bounce record pins down best: recovered to its (small) posterior std.
     assert mass == pytest.approx(vehicle.body_mass, rel=max(3 * rel_std, 0.01))
@@ -318,6 +323,37 @@ def test_frozen_start_is_not_evaluated():
     assert trace.converged[0] and trace.iterations[0] <= 2
     # Every iteration evaluates the running starts only (plus the two final evaluations of both).
     assert len(_EVALUATIONS) == int(trace.iterations.sum()) + 2
+
+
+def test_inactive_starts_are_never_evaluated_and_the_active_one_runs_as_if_alone():
+    _EVALUATIONS.clear()
+    centre = jnp.asarray([3.0, -2.0])
+    params0 = {"x": jnp.asarray([[0.5, 0.5], [7.0, 7.0], [8.0, 8.0]])}
+    lbfgs = inverse.Optimizer("lbfgs", max_iter=20, tol=1e-12)
+    trace = inverse.minimise(_bowl_counted, centre, params0, lbfgs, active=[True, False, False], progress=False)
+    jax.effects_barrier()
+    seen = np.asarray(_EVALUATIONS).reshape(-1, 2)
+    assert seen.size and not np.any(seen >= 7.0)  # no evaluation at (or from) the inactive starts
+    assert trace.iterations[1:].tolist() == [0, 0] and np.all(np.isinf(trace.values[1:]))
+    np.testing.assert_array_equal(np.asarray(trace.params["x"][1:]), np.asarray(params0["x"][1:]))
+    alone = inverse.minimise(_bowl, centre, {"x": params0["x"][:1]}, lbfgs, progress=False)
+    np.testing.assert_allclose(np.asarray(trace.params["x"][0]), np.asarray(alone.params["x"][0]), rtol=1e-12)
+    # L-BFGS's final objective is the line search's value at the final point.
+    assert trace.values[0] == pytest.approx(float(_bowl(centre, {"x": trace.params["x"][0]})), rel=1e-12, abs=1e-300)
+    with pytest.raises(ValueError, match="active"):
+        inverse.minimise(_bowl, centre, params0, lbfgs, active=[False, False, False], progress=False)
+    with pytest.raises(ValueError, match="active"):
+        inverse.minimise(_bowl, centre, params0, lbfgs, active=[True], progress=False)
+
+
+def test_a_singular_preconditioner_holds_its_null_space():
+    # x = x0 + C ξ with C = diag(1, 0): the second coordinate stays at x0 while the first is fitted.
+    centre = jnp.asarray([3.0, -2.0])
+    x0 = {"x": jnp.asarray([0.0, 0.5])}
+    c = np.diag([1.0, 0.0])
+    trace = inverse.minimise(_bowl, centre, {"x": jnp.asarray([[0.0, 0.5]])}, inverse.Optimizer(max_iter=20),
+                             precondition=(x0, c), progress=False)
+    np.testing.assert_allclose(np.asarray(trace.params["x"][0]), [3.0, 0.5], atol=1e-8)
 
 
 def test_optimizer_prune_must_be_bool():
