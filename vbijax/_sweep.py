@@ -88,6 +88,12 @@ def _emitter(outputs, system, stepper, shapes_mid, shapes_pts, acceleration_outp
 TRAILING_MAX_MODES = 32
 
 
+#: Set-up fields that depend on the vehicle (and Δt) only, not on the bridge's damage.
+_VEHICLE_STEPPER = ("dt", "flex_vehicle", "vehicle_acceleration", "vehicle_acceleration_load", "vehicle_gain",
+                    "vehicle_equilibrium", "vehicle_equilibrium_load")
+_VEHICLE_SYSTEM = ("length", "vehicle_mass", "vehicle_damping", "vehicle_stiffness", "contact_matrix",
+                   "tyre_stiffness", "tyre_damping", "static_load", "static_compression")
+
 _SETUP_STATIC = ("integrator", "road_spec", "n_steps", "n_modes", "dtype", "scenario_last", "shared_drive")
 _LOOP_STATIC = ("integrator", "outputs", "checkpoint_every", "acceleration_output", "scenario_last", "shared_drive")
 
@@ -119,6 +125,12 @@ def _setup_chunk(beam, vehicle, road, contact, start, dt, gravity, points, undam
     if scenario_last:
         system, stepper, state0, shapes = jax.tree_util.tree_map(
             lambda a: jnp.moveaxis(a, 0, -1), (system, stepper, state0, shapes))
+        if not vparams:
+            # One vehicle for the chunk: its coefficients are the same for every scenario. Kept
+            # once (a trailing axis of 1 that broadcasts) instead of once per scenario, they are
+            # not streamed through memory at every step.
+            stepper = stepper._replace(**{f: getattr(stepper, f)[..., :1] for f in _VEHICLE_STEPPER})
+            system = dataclasses.replace(system, **{f: getattr(system, f)[..., :1] for f in _VEHICLE_SYSTEM})
         if not shared_drive:
             rest = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, -1), rest)  # (n_t, …, chunk)
     return system, stepper, state0, shapes, rest
