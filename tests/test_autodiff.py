@@ -121,6 +121,53 @@ def test_top_level_calls_get_the_cpu_options_and_nested_calls_do_not(small_beam,
     np.testing.assert_allclose(got, top[: got.shape[0]], rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(top))))
 
 
+_LOOP_KERNEL_SCRIPT = """
+import os, sys, warnings
+import jax
+jax.config.update("jax_enable_x64", True)
+if sys.argv[1] == "started":
+    jax.numpy.ones(1).block_until_ready()
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    import vbijax as vb
+print("FLAGS", repr(os.environ.get("XLA_FLAGS", "")))
+print("WARNED", any("time loops" in str(w.message) for w in caught))
+beam = vb.Beam.uniform(length=20.0, E=2e11, I=0.05, mass_per_length=5000.0, n_elements=8)
+car = vb.QuarterCar(body_mass=10000.0, axle_mass=700.0, suspension_stiffness=6e5, tyre_stiffness=2e6)
+
+def loss(f):
+    return jax.numpy.sum(vb.simulate(beam.with_stiffness_factors(f), car, speed=10.0, dt=2e-3).vehicle_acceleration ** 2)
+
+text = jax.jit(jax.grad(loss), compiler_options=vb.CPU_COMPILER_OPTIONS).lower(jax.numpy.ones(8)).compile().as_text()
+# Forward and reverse time loops (their stacks have one row per step) as single-kernel calls.
+print("KERNELS", sum("xla_cpu_small_call" in line and "[1000," in line for line in text.splitlines()))
+"""
+
+
+@pytest.mark.parametrize("case", ["fresh", "started", "user_flags", "opt_out"])
+def test_importing_vbijax_compiles_small_time_loops_as_single_kernels(case):
+    import os
+    import subprocess
+    import sys
+
+    env = {k: val for k, val in os.environ.items() if k not in ("XLA_FLAGS", "VBIJAX_KEEP_XLA_FLAGS")}
+    if case == "user_flags":
+        env["XLA_FLAGS"] = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=0"
+    if case == "opt_out":
+        env["VBIJAX_KEEP_XLA_FLAGS"] = "1"
+    proc = subprocess.run([sys.executable, "-c", _LOOP_KERNEL_SCRIPT, case], capture_output=True, text=True,
+                          timeout=240, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = dict(line.split(" ", 1) for line in proc.stdout.splitlines() if line.split(" ", 1)[0].isupper())
+    from vbijax._compile import SMALL_LOOP_FLAG
+
+    expected = {"fresh": (repr(SMALL_LOOP_FLAG), "False", "2"),
+                "started": ("''", "True", "0"),  # too late to change the flags: a warning, the thunk runtime
+                "user_flags": (repr(env.get("XLA_FLAGS")), "False", "0"),  # the user's backend options stay
+                "opt_out": ("''", "False", "0")}[case]
+    assert (out["FLAGS"], out["WARNED"], out["KERNELS"]) == expected
+
+
 def dataclasses_replace_mass(veh, m):
     import dataclasses
 

@@ -6,8 +6,8 @@ mass, quarter car, half car, generic linear), roads (smooth, profile, ISO
 integration in one differentiable, vmappable ``lax.scan``.
 """
 
-from ._beam import Beam, Support, zone_factors
-from ._compile import CPU_COMPILER_OPTIONS
+from ._compile import CPU_COMPILER_OPTIONS  # first: sets XLA_FLAGS before anything starts JAX's backend
+from ._beam import Beam, Support, zone_factors  # noqa: I001
 from ._contact import LinearContact, SmoothContact
 from ._integrator import HHT, Newmark
 from ._road import ISO8608_GD, Profile, iso8608

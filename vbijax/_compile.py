@@ -1,5 +1,24 @@
 """XLA compiler options of vbijax's jitted entry points.
 
+Small time loops as one kernel. XLA's CPU runtime executes a program as a
+graph of "thunks", one per fused operation, at a cost of some tens of
+nanoseconds each: a time step of the seed half car is 16 such operations
+forward and ~65 in reverse, each doing less arithmetic than its dispatch
+costs. XLA can instead compile a ``while`` loop whose per-iteration memory
+traffic is small into one function (its ``small while loop hoisting``,
+governed by the backend option ``xla_cpu_small_while_loop_byte_threshold``,
+which JAX's per-jit ``compiler_options`` cannot set). Importing vbijax adds
+``--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1e8``
+to ``XLA_FLAGS`` (:data:`SMALL_LOOP_FLAG`) unless the variable already sets
+backend options, ``VBIJAX_KEEP_XLA_FLAGS=1`` is set, or JAX's CPU backend
+was already started (then a warning says so: import vbijax first). Measured
+on the seed half car (12 modes, 2-core CPU): one crossing 2.8 → 0.9 ms, its
+gradient over the 50 factors 9.2 → 3.7 ms, a sweep ~5 % faster. The
+threshold (10⁸ bytes per iteration) keeps the heaviest loops, e.g. a
+1 024-scenario ``vmap`` over all 99 modes, on the thunk runtime, whose
+parallel execution of independent operations is faster there (74–78 against
+66 crossings/s).
+
 The time loop of a sweep steps a chunk of scenarios with its scenario axis
 last: every operation of a step is a small reduction or elementwise loop over
 (n, chunk) arrays. On CPU, XLA (jax ≥ 0.8) hands such reductions to YNNPACK
@@ -15,8 +34,37 @@ nested in a user's own ``jit``, where the user's options rule, see
 from __future__ import annotations
 
 import functools
+import os
+import warnings
 
 import jax
+
+#: What importing vbijax adds to ``XLA_FLAGS`` (module docstring).
+SMALL_LOOP_FLAG = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=100000000"
+
+
+def _backend_started() -> bool:
+    try:
+        from jax._src import xla_bridge
+
+        return bool(xla_bridge._backends)
+    except (ImportError, AttributeError):  # pragma: no cover - depends on the JAX version
+        return False
+
+
+def _add_small_loop_flag() -> None:
+    flags = os.environ.get("XLA_FLAGS", "")
+    if os.environ.get("VBIJAX_KEEP_XLA_FLAGS") or "xla_backend_extra_options" in flags:
+        return
+    if _backend_started():
+        warnings.warn("vbijax was imported after JAX started its backend, so its time loops are not compiled "
+                      "as single kernels (several times slower on CPU); import vbijax before running JAX "
+                      f"computations, or set XLA_FLAGS={SMALL_LOOP_FLAG}", RuntimeWarning, stacklevel=3)
+        return
+    os.environ["XLA_FLAGS"] = f"{flags} {SMALL_LOOP_FLAG}".strip()
+
+
+_add_small_loop_flag()
 
 try:  # where JAX's internals move, lose the options, never the call
     from jax._src.core import trace_state_clean as _top_level
