@@ -136,11 +136,14 @@ beam = vb.Beam.uniform(length=20.0, E=2e11, I=0.05, mass_per_length=5000.0, n_el
 car = vb.QuarterCar(body_mass=10000.0, axle_mass=700.0, suspension_stiffness=6e5, tyre_stiffness=2e6)
 
 def loss(f):
-    return jax.numpy.sum(vb.simulate(beam.with_stiffness_factors(f), car, speed=10.0, dt=2e-3).vehicle_acceleration ** 2)
+    res = vb.simulate(beam.with_stiffness_factors(f), car, speed=10.0, dt=2e-3, checkpoint_every=1)
+    return jax.numpy.sum(res.vehicle_acceleration ** 2)
 
 text = jax.jit(jax.grad(loss), compiler_options=vb.CPU_COMPILER_OPTIONS).lower(jax.numpy.ones(8)).compile().as_text()
 # Forward and reverse time loops (their stacks have one row per step) as single-kernel calls.
 print("KERNELS", sum("xla_cpu_small_call" in line and "[1000," in line for line in text.splitlines()))
+from vbijax._simulate import auto_checkpoint
+print("CHECKPOINT", auto_checkpoint(1000, 100))
 """
 
 
@@ -161,11 +164,12 @@ def test_importing_vbijax_compiles_small_time_loops_as_single_kernels(case):
     out = dict(line.split(" ", 1) for line in proc.stdout.splitlines() if line.split(" ", 1)[0].isupper())
     from vbijax._compile import SMALL_LOOP_FLAG
 
-    expected = {"fresh": (repr(SMALL_LOOP_FLAG), "False", "2"),
-                "started": ("''", "True", "0"),  # too late to change the flags: a warning, the thunk runtime
-                "user_flags": (repr(env.get("XLA_FLAGS")), "False", "0"),  # the user's backend options stay
-                "opt_out": ("''", "False", "0")}[case]
-    assert (out["FLAGS"], out["WARNED"], out["KERNELS"]) == expected
+    # Single kernels: reverse mode in √n blocks by default; on the thunk runtime, per step.
+    expected = {"fresh": (repr(SMALL_LOOP_FLAG), "False", "2", "32"),
+                "started": ("''", "True", "0", "1"),  # too late to change the flags: a warning, the thunk runtime
+                "user_flags": (repr(env.get("XLA_FLAGS")), "False", "0", "1"),  # the user's backend options stay
+                "opt_out": ("''", "False", "0", "1")}[case]
+    assert (out["FLAGS"], out["WARNED"], out["KERNELS"], out["CHECKPOINT"]) == expected
 
 
 def dataclasses_replace_mass(veh, m):

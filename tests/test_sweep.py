@@ -288,9 +288,11 @@ def test_gradient_memory_is_bounded_by_checkpointing():
         compiled = jax.jit(jax.grad(loss)).lower(jnp.ones(50)).compile()
         return compiled.memory_analysis().temp_size_in_bytes
 
-    default, blocks, everything = grad_temp_bytes(None), grad_temp_bytes(100), grad_temp_bytes(0)
-    # The default keeps one state per step (413 float64 = 3.3 kB, 33 MB for 10⁴ steps) and
-    # recomputes each step's intermediates; blocks of √n keep O(√n) states.
-    assert default < 200e6
-    assert default < everything / 2
+    default, per_step, blocks, everything = (grad_temp_bytes(None), grad_temp_bytes(1), grad_temp_bytes(100),
+                                             grad_temp_bytes(0))
+    # Per step: one state per step (413 float64 = 3.3 kB, 33 MB for 10⁴ steps), each step's
+    # intermediates recomputed; blocks of √n keep O(√n) states. The default is one of the two
+    # (blocks where the loops run as single kernels, see vbijax._simulate.auto_checkpoint).
+    assert default < 200e6 and per_step < 200e6
+    assert default < everything / 2 and per_step < everything / 2
     assert blocks < everything / 10

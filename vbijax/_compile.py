@@ -13,7 +13,8 @@ to ``XLA_FLAGS`` (:data:`SMALL_LOOP_FLAG`) unless the variable already sets
 backend options, ``VBIJAX_KEEP_XLA_FLAGS=1`` is set, or JAX's CPU backend
 was already started (then a warning says so: import vbijax first). Measured
 on the seed half car (12 modes, 2-core CPU): one crossing 2.8 → 0.9 ms, its
-gradient over the 50 factors 9.2 → 3.7 ms, a sweep ~5 % faster. The
+gradient over the 50 factors 9.2 → 2.4 ms (with the checkpointing that suits
+it, :func:`vbijax._simulate.auto_checkpoint`), a sweep ~5 % faster. The
 threshold (10⁸ bytes per iteration) keeps the heaviest loops, e.g. a
 1 024-scenario ``vmap`` over all 99 modes, on the thunk runtime, whose
 parallel execution of independent operations is faster there (74–78 against
@@ -35,6 +36,7 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import warnings
 
 import jax
@@ -52,19 +54,27 @@ def _backend_started() -> bool:
         return False
 
 
-def _add_small_loop_flag() -> None:
+def _add_small_loop_flag() -> bool:
+    """Add :data:`SMALL_LOOP_FLAG` where allowed; whether small loops run as single kernels on CPU."""
     flags = os.environ.get("XLA_FLAGS", "")
     if os.environ.get("VBIJAX_KEEP_XLA_FLAGS") or "xla_backend_extra_options" in flags:
-        return
+        match = re.search(r"xla_cpu_small_while_loop_byte_threshold=(\d+)", flags)
+        return bool(match and int(match.group(1)) > 0)
     if _backend_started():
         warnings.warn("vbijax was imported after JAX started its backend, so its time loops are not compiled "
                       "as single kernels (several times slower on CPU); import vbijax before running JAX "
                       f"computations, or set XLA_FLAGS={SMALL_LOOP_FLAG}", RuntimeWarning, stacklevel=3)
-        return
+        return False
     os.environ["XLA_FLAGS"] = f"{flags} {SMALL_LOOP_FLAG}".strip()
+    return True
 
 
-_add_small_loop_flag()
+_SMALL_LOOPS = _add_small_loop_flag()
+
+
+def small_loops() -> bool:
+    """True where the time loops run as single kernels: on CPU, with the option (module docstring) in force."""
+    return _SMALL_LOOPS and jax.default_backend() == "cpu"
 
 try:  # where JAX's internals move, lose the options, never the call
     from jax._src.core import trace_state_clean as _top_level

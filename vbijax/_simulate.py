@@ -22,7 +22,7 @@ import numpy as np
 
 from . import _validate as v
 from ._beam import Beam, hermite, interpolate, locate, undamaged_eigen
-from ._compile import jit
+from ._compile import jit, small_loops
 from ._contact import LinearContact, solve_axle_forces
 from ._small import matvec, rpad
 from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
@@ -93,7 +93,8 @@ class CoupledSystem:
         if idx.ndim == 2:
             # An element's four DOFs are consecutive rows: one slice per axle (m, 4, n, *batch). Its
             # transpose is a slice update, where a gather's is a scatter, which keeps the reverse
-            # loop out of the single-kernel compilation (vbijax._compile): gradient 6.7 -> 3.7 ms.
+            # loop out of the single-kernel compilation (vbijax._compile): gradient with per-step
+            # checkpoints 6.7 -> 3.7 ms.
             rows = jnp.stack([jax.lax.dynamic_slice_in_dim(self.mode_shapes, 2 * elem[a], 4, axis=0)
                               for a in range(elem.shape[0])])
         else:
@@ -368,12 +369,21 @@ CARRY_BUDGET = 64 * 2**20
 
 def auto_checkpoint(n_steps: int, carry_bytes: int = 0) -> int:
     """Default checkpointing of the time loop for ``n_steps`` steps of a
-    ``carry_bytes`` state: 1 (every step's state kept, its internals
-    recomputed in the reverse pass) while the states fit in
-    :data:`CARRY_BUDGET`, else blocks of √n steps (O(√n) states)."""
-    if n_steps * carry_bytes <= CARRY_BUDGET:
-        return 1
-    return max(int(math.ceil(math.sqrt(n_steps))), 2)
+    ``carry_bytes`` state: blocks of √n steps (O(√n) states) where the loops
+    run as single kernels (:func:`vbijax._compile.small_loops`: CPU), else 1
+    (every step's state kept, its internals recomputed in the reverse pass)
+    while the states fit in :data:`CARRY_BUDGET`, and √n blocks beyond.
+
+    Why two rules: recomputing a block costs arithmetic, which a single
+    kernel does cheaply, while each step of the per-step scheme adds
+    operations, which the thunk runtime pays for one by one (seed half car,
+    gradient over the 50 factors: 12 modes 2.4 ms in blocks against 3.7 ms
+    per step as single kernels, 18.5 against 9.1 ms on the thunk runtime).
+    """
+    block = max(int(math.ceil(math.sqrt(n_steps))), 2)
+    if small_loops() or n_steps * carry_bytes > CARRY_BUDGET:
+        return block
+    return 1
 
 
 def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=None):
@@ -382,12 +392,12 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
     Returns the stacked outputs with the start state's first. What reverse
     mode stores (forward runs are unaffected): ``checkpoint_every = 0``
     every intermediate of every step; ``1`` only each step's state (the
-    step is rematerialised under ``jax.checkpoint`` in the reverse pass:
-    fewer, larger reverse operations; seed half car with 12 modes, gradient
-    over the 50 factors 9.1–9.3 ms against 11.5 ms when everything is stored);
+    step is rematerialised under ``jax.checkpoint`` in the reverse pass);
     ``b ≥ 2`` one state per block of b steps (each block recomputed, then
-    stepped back: memory n/b + b states; 18.5 ms for b = 50). ``None``: see
-    :func:`auto_checkpoint`.
+    stepped back: memory n/b + b states). ``None``: see
+    :func:`auto_checkpoint`. Seed half car, 12 modes, gradient over the 50
+    factors with the loops as single kernels (CPU): 2.5 ms storing
+    everything, 3.7 ms per step, 2.3–2.5 ms in blocks of 10–200 steps.
     """
     n = jax.tree_util.tree_leaves(rest)[0].shape[0]
 
