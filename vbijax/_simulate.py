@@ -90,13 +90,15 @@ class CoupledSystem:
         """
         elem, shape = drive["element"], drive["shape"]
         idx = 2 * elem[:, None] + jnp.arange(4).reshape((1, 4) + (1,) * (elem.ndim - 1))  # (m, 4, *batch?)
-        if idx.ndim == 2:
+        if idx.ndim == 2 and small_loops():
             # An element's four DOFs are consecutive rows: one slice per axle (m, 4, n, *batch). Its
             # transpose is a slice update, where a gather's is a scatter, which keeps the reverse
             # loop out of the single-kernel compilation (vbijax._compile): gradient with per-step
-            # checkpoints 6.7 -> 3.7 ms.
+            # checkpoints 6.7 -> 3.7 ms. (On the thunk runtime the gather below is the faster.)
             rows = jnp.stack([jax.lax.dynamic_slice_in_dim(self.mode_shapes, 2 * elem[a], 4, axis=0)
                               for a in range(elem.shape[0])])
+        elif idx.ndim == 2:
+            rows = self.mode_shapes[idx]  # (m, 4, n, *batch): whole slabs when shared
         else:
             flat = idx.reshape((-1, 1) + idx.shape[2:])
             rows = jnp.take_along_axis(self.mode_shapes, flat, axis=0).reshape(idx.shape[:2] + self.mode_shapes.shape[1:])
