@@ -376,11 +376,10 @@ def auto_checkpoint(n_steps: int, carry_bytes: int = 0) -> int:
     (every step's state kept, its internals recomputed in the reverse pass)
     while the states fit in :data:`CARRY_BUDGET`, and √n blocks beyond.
 
-    Why two rules: recomputing a block costs arithmetic, which a single
-    kernel does cheaply, while each step of the per-step scheme adds
-    operations, which the thunk runtime pays for one by one (seed half car,
-    gradient over the 50 factors: 12 modes 2.4 ms in blocks against 3.7 ms
-    per step as single kernels, 18.5 against 9.1 ms on the thunk runtime).
+    The faster scheme depends on the runtime (seed half car, 12 modes,
+    gradient over the 50 factors): as single kernels, blocks take 2.4 ms
+    against 3.7 ms per step; on XLA's thunk runtime, per step takes 9.1 ms
+    against 18.5 ms in blocks of 50.
     """
     block = max(int(math.ceil(math.sqrt(n_steps))), 2)
     if small_loops() or n_steps * carry_bytes > CARRY_BUDGET:
