@@ -88,7 +88,8 @@ def _emitter(outputs, system, stepper, shapes_mid, shapes_pts, acceleration_outp
 TRAILING_MAX_MODES = 32
 
 
-#: Set-up fields that depend on the vehicle (and Δt) only, not on the bridge's damage.
+#: Set-up fields that do not depend on the bridge's damage: the vehicle's and its tyres' (with Δt),
+#: and the span length; the same for every scenario of a chunk with one vehicle.
 _VEHICLE_STEPPER = ("dt", "flex_vehicle", "vehicle_acceleration", "vehicle_acceleration_load", "vehicle_gain",
                     "vehicle_equilibrium", "vehicle_equilibrium_load")
 _VEHICLE_SYSTEM = ("length", "vehicle_mass", "vehicle_damping", "vehicle_stiffness", "contact_matrix",
