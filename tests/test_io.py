@@ -39,9 +39,14 @@ def test_round_trip_is_exact(saved):
     back = vb.load_result(saved)
     assert isinstance(back, vb.Result)
     for name in array_fields():
+        if name in _io.POINT_ARRAYS:
+            continue
         a, b = np.asarray(getattr(result, name)), getattr(back, name)
         assert b.dtype == np.float64 and b.shape == a.shape, name
         np.testing.assert_array_equal(b, a, err_msg=name)
+    # Saved at other points than the run's own: the histories there, from the modal ones.
+    np.testing.assert_array_equal(back.points, [6.25, 12.5])
+    np.testing.assert_array_equal(back.bridge_velocity_at_points, result.bridge_velocity(back.points))
     assert back.n_elements == result.n_elements and back.dof_names == result.dof_names
     # The methods work on the loaded arrays and give the same numbers.
     np.testing.assert_array_equal(back.bridge_acceleration(12.5), result.bridge_acceleration(12.5))
@@ -233,7 +238,8 @@ def test_float32_runs_round_trip(tmp_path):
     assert vb.load_metadata(path)["precision"] == "float32"
     back = vb.load_result(path)
     for name in array_fields():
-        assert getattr(back, name).dtype == np.float32, name
+        # The output points are positions given to the run, kept as given (float64).
+        assert getattr(back, name).dtype == (np.float64 if name == "points" else np.float32), name
         np.testing.assert_array_equal(getattr(back, name), getattr(result, name))
     # A float64 array in a float32 file is refused like any other mismatch.
     bad = _rewrite(path, tmp_path / "mixed.npz", t=np.asarray(result.t, np.float64))
@@ -241,3 +247,15 @@ def test_float32_runs_round_trip(tmp_path):
         vb.load_result(bad)
     with pytest.raises(vb.ScenarioError, match="precision: unknown value 'float16'; did you mean 'float64'"):
         vb.parse_scenario(small(precision="float16"))
+
+
+def test_the_runs_own_points_are_saved_as_computed(tmp_path):
+    """A run with output points (a scenario's) is saved with its in-loop histories, bit for bit."""
+    scenario, result = small_run()
+    assert result.points.shape == (len(scenario.points),)
+    back = vb.load_result(vb.save_result(tmp_path / "own.npz", result, scenario))
+    for name in _io.POINT_ARRAYS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(result, name), err_msg=name)
+    # The same numbers as the histories from the modal coordinates, to rounding.
+    np.testing.assert_allclose(result.bridge_acceleration_at_points, result.bridge_acceleration(result.points),
+                               rtol=0, atol=1e-12 * float(np.max(np.abs(result.bridge_acceleration_at_points))))

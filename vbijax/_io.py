@@ -39,7 +39,7 @@ class ResultFileError(ValueError):
 def _array_fields() -> tuple[str, ...]:
     from ._simulate import Result
 
-    return tuple(f.name for f in dataclasses.fields(Result) if f.name not in _STATIC)
+    return tuple(f.name for f in dataclasses.fields(Result) if f.name not in _STATIC + POINT_ARRAYS)
 
 
 def _versions() -> dict:
@@ -91,8 +91,11 @@ def _atomic_write(path: Path, write) -> None:
 
 
 def _points(result, scenario, points) -> np.ndarray:
-    if points is None:
-        points = scenario.points if scenario is not None else [0.5 * float(np.asarray(result.length))]
+    if points is None and scenario is not None:
+        points = scenario.points
+    elif points is None:
+        own = result.points is not None and np.asarray(result.points).size
+        points = np.asarray(result.points) if own else [0.5 * float(np.asarray(result.length))]
     pts = np.atleast_1d(np.asarray(points, dtype=float))
     L = float(np.asarray(result.length))
     if pts.ndim != 1 or pts.size == 0 or not np.all(np.isfinite(pts)) or np.any(pts < 0) or np.any(pts > L):
@@ -120,9 +123,13 @@ def save_result(path, result, scenario=None, *, points=None, metadata: dict | No
         raise ValueError(f"result: arrays must all be float64 or all float32, got {sorted(dtypes)}")
     pts = _points(result, scenario, points)
     arrays["points"] = pts
-    arrays["bridge_displacement_at_points"] = np.asarray(result.bridge_displacement(pts))
-    arrays["bridge_velocity_at_points"] = np.asarray(result.bridge_velocity(pts))
-    arrays["bridge_acceleration_at_points"] = np.asarray(result.bridge_acceleration(pts))
+    if result.points is not None and np.array_equal(pts, np.asarray(result.points)):
+        # The result's own histories at these points (computed in the time loop), bit for bit.
+        arrays.update({name: np.asarray(getattr(result, name)) for name in POINT_ARRAYS[1:]})
+    else:
+        arrays["bridge_displacement_at_points"] = np.asarray(result.bridge_displacement(pts))
+        arrays["bridge_velocity_at_points"] = np.asarray(result.bridge_velocity(pts))
+        arrays["bridge_acceleration_at_points"] = np.asarray(result.bridge_acceleration(pts))
     meta = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -263,7 +270,7 @@ def load_result(path):
         raise ResultFileError(f"{path}: t: must hold at least 2 increasing times")
     if not arrays["length"] > 0:
         raise ResultFileError(f"{path}: length: must be > 0, got {float(arrays['length']):g}")
-    return Result(**arrays, n_elements=n_el, dof_names=tuple(names))
+    return Result(**arrays, **load_points(path), n_elements=n_el, dof_names=tuple(names))
 
 
 def load_points(path) -> dict:

@@ -666,7 +666,7 @@ class Scenario:
     def simulate_kwargs(self) -> dict:
         """Keyword arguments of :func:`vbijax.simulate` besides ``beam`` and ``vehicle``."""
         kw = dict(dt=self.dt, road=self.road, integrator=self.integrator, contact=self.contact,
-                  duration=self.duration, n_modes=self.n_modes, gravity=self.gravity)
+                  duration=self.duration, n_modes=self.n_modes, gravity=self.gravity, bridge_points=self.points)
         if self.config["precision"] == "float32":
             kw["dtype"] = "float32"
         if self.speed is not None:

@@ -24,6 +24,7 @@ from . import _validate as v
 from ._beam import Beam, hermite, interpolate, locate, undamaged_eigen
 from ._compile import jit, small_loops
 from ._contact import LinearContact, solve_axle_forces
+from ._batching import vmap_batch_last, vmap_in_chunks
 from ._small import matvec, rpad
 from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
 from ._road import Profile
@@ -100,8 +101,11 @@ class CoupledSystem:
         elif idx.ndim == 2:
             rows = self.mode_shapes[idx]  # (m, 4, n, *batch): whole slabs when shared
         else:
+            # Shapes shared by the batch (a trailing axis of 1) are spread over it for the gather.
+            shapes = self.mode_shapes
+            shapes = jnp.broadcast_to(shapes, shapes.shape[:2] + jnp.broadcast_shapes(shapes.shape[2:], idx.shape[2:]))
             flat = idx.reshape((-1, 1) + idx.shape[2:])
-            rows = jnp.take_along_axis(self.mode_shapes, flat, axis=0).reshape(idx.shape[:2] + self.mode_shapes.shape[1:])
+            rows = jnp.take_along_axis(shapes, flat, axis=0).reshape(idx.shape[:2] + shapes.shape[1:])
         return jnp.sum(rpad(shape[:, :, None], rows.ndim) * rows, axis=1)
 
     def predicted_gap(self, phi_c, drive, inv_bridge, bridge, vehicle):
@@ -113,7 +117,9 @@ class CoupledSystem:
         One projection onto the contact modes gives all three (a step's
         per-operation cost on CPU exceeds its arithmetic at these sizes).
         """
-        w = jnp.concatenate([bridge, inv_bridge[None] * phi_c], axis=0)  # (2 + m, n, *batch)
+        flex = inv_bridge[None] * phi_c
+        batch = jnp.broadcast_shapes(bridge.shape[2:], flex.shape[2:])  # either may be shared by the batch
+        w = jnp.concatenate([jnp.broadcast_to(a, a.shape[:2] + batch) for a in (bridge, flex)], axis=0)  # (2 + m, n, *batch)
         proj = jnp.sum(phi_c[:, None] * w[None], axis=2)  # (m, 2 + m, *batch)
         veh = jnp.sum(self.contact_matrix[:, None] * vehicle[None], axis=2)  # (m, 2, *batch)
         nd = vehicle.ndim - 1
@@ -160,7 +166,8 @@ class CoupledSystem:
     data_fields=["t", "axle_position", "vehicle_displacement", "vehicle_velocity", "vehicle_acceleration",
                  "contact_force", "contact_displacement", "road_elevation", "modal_displacement",
                  "modal_velocity", "modal_acceleration", "modal_stiffness", "mode_shapes", "length", "static_load",
-                 "contact_residual"],
+                 "contact_residual", "points", "bridge_displacement_at_points", "bridge_velocity_at_points",
+                 "bridge_acceleration_at_points"],
     meta_fields=["n_elements", "dof_names"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -175,7 +182,11 @@ class Result:
     road elevation at each contact point; ``modal_*`` (n_t, n_modes) bridge
     modal coordinates with ``mode_shapes`` (n_dof, n_modes) and
     ``modal_stiffness`` ω² (n_modes,) 1/s²;
-    ``contact_residual`` (n_t,) relative residual of the contact solve.
+    ``contact_residual`` (n_t,) relative residual of the contact solve;
+    ``points`` (n_p,) m, the ``bridge_points`` of :func:`simulate`, and
+    ``bridge_{displacement,velocity,acceleration}_at_points`` (n_t, n_p)
+    the beam's response there (as :meth:`bridge_displacement` etc. give it,
+    computed inside the time loop; ``None`` in a result built without them).
     Accelerations are in equilibrium at each output time unless
     ``simulate(..., acceleration_output="algorithmic")``.
     """
@@ -198,6 +209,10 @@ class Result:
     contact_residual: jax.Array
     n_elements: int
     dof_names: tuple
+    points: jax.Array | None = None
+    bridge_displacement_at_points: jax.Array | None = None
+    bridge_velocity_at_points: jax.Array | None = None
+    bridge_acceleration_at_points: jax.Array | None = None
 
     def _field(self, modal, x):
         x_arr = jnp.atleast_1d(jnp.asarray(x, self.t.dtype))
@@ -365,6 +380,16 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
     return system, stepper, state0, rest, t, x, drive
 
 
+#: Largest modal basis whose time loop runs with the scenario axis last under ``vmap`` (and in
+#: :func:`~vbijax.sweep`); with more modes the leading axis is faster (seed beam, all 99 modes:
+#: 85 against 47 crossings/s).
+TRAILING_MAX_MODES = 32
+
+
+#: Scenarios per group of a ``vmap`` of :func:`simulate` (see :func:`~vbijax._batching.vmap_in_chunks`).
+VMAP_GROUP = 256
+
+
 #: Reverse-mode memory (bytes) up to which the default keeps every step's carry.
 CARRY_BUDGET = 64 * 2**20
 
@@ -439,32 +464,49 @@ def check_acceleration_output(value) -> str:
 
 @partial(jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
                                    "acceleration_output"))
-def _run(beam, moving, road, contact, dt, gravity, undamaged, *, integrator, n_steps, n_modes, dtype=None,
+def _run(beam, moving, road, contact, dt, gravity, undamaged, points, *, integrator, n_steps, n_modes, dtype=None,
          checkpoint_every=None, acceleration_output="equilibrium") -> Result:
-    system, stepper, state0, rest, t, x, drive = prepare(
-        beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
-        dtype=dtype, undamaged=undamaged)
+    def core(beam, moving, road, contact, dt, gravity, undamaged, points):
+        system, stepper, state0, rest, t, x, drive = prepare(
+            beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
+            dtype=dtype, undamaged=undamaged)
 
-    def emit(s):
-        # Inside the loop, so that a caller who keeps only accelerations stores
-        # no displacement or force histories to compute them afterwards.
-        s = s if acceleration_output == "algorithmic" else equilibrium_acceleration(system, stepper, s)
-        return {"q": s.q, "qd": s.qd, "qdd": s.qdd, "y": s.y, "yd": s.yd, "ydd": s.ydd, "p": s.p, "gap": s.gap,
-                "residual": s.residual}
+        shapes = interpolate(system.mode_shapes, points, beam.length, beam.n_elements).astype(state0.bridge.dtype)
 
-    hist = integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
-    names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())
-    t, x, road_elev = _cast((t, x, drive["road"]), hist["q"].dtype)
-    return Result(
-        t=t, axle_position=x, vehicle_displacement=hist["y"], vehicle_velocity=hist["yd"],
-        vehicle_acceleration=hist["ydd"], contact_force=hist["p"],
-        contact_displacement=hist["gap"] + hist["y"] @ system.contact_matrix.T, road_elevation=road_elev,
-        modal_displacement=hist["q"], modal_velocity=hist["qd"], modal_acceleration=hist["qdd"],
-        modal_stiffness=system.bridge_stiffness,
-        mode_shapes=system.mode_shapes, length=_cast(beam.length, hist["q"].dtype),
-        static_load=system.static_load, contact_residual=hist["residual"], n_elements=beam.n_elements,
-        dof_names=names,
-    )
+        def loop(system, stepper, state0, rest, shapes, checkpoint_every=checkpoint_every):
+            def emit(s):
+                # Inside the loop, so that a caller who keeps only accelerations stores
+                # no displacement or force histories to compute them afterwards.
+                s = s if acceleration_output == "algorithmic" else equilibrium_acceleration(system, stepper, s)
+                return {"q": s.q, "qd": s.qd, "qdd": s.qdd, "y": s.y, "yd": s.yd, "ydd": s.ydd, "p": s.p,
+                        "gap": s.gap, "residual": s.residual,
+                        "wp": matvec(shapes, s.q), "vp": matvec(shapes, s.qd), "ap": matvec(shapes, s.qdd)}
+
+            return integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
+
+        if system.mode_shapes.shape[1] <= TRAILING_MAX_MODES:
+            # Under vmap, scenarios last: every operation of a step a loop over them (see _small).
+            # Not differentiated, the loop needs no checkpoints.
+            loop = vmap_batch_last(loop, ("const", "const", "carry", "shared", "const"),
+                                   partial(loop, checkpoint_every=0))
+        hist = loop(system, stepper, state0, rest, shapes)
+        names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())
+        t, x, road_elev = _cast((t, x, drive["road"]), hist["q"].dtype)
+        return Result(
+            t=t, axle_position=x, vehicle_displacement=hist["y"], vehicle_velocity=hist["yd"],
+            vehicle_acceleration=hist["ydd"], contact_force=hist["p"],
+            contact_displacement=hist["gap"] + hist["y"] @ system.contact_matrix.T, road_elevation=road_elev,
+            modal_displacement=hist["q"], modal_velocity=hist["qd"], modal_acceleration=hist["qdd"],
+            modal_stiffness=system.bridge_stiffness,
+            mode_shapes=system.mode_shapes, length=_cast(beam.length, hist["q"].dtype),
+            static_load=system.static_load, contact_residual=hist["residual"], n_elements=beam.n_elements,
+            dof_names=names, points=points, bridge_displacement_at_points=hist["wp"],
+            bridge_velocity_at_points=hist["vp"], bridge_acceleration_at_points=hist["ap"],
+        )
+
+    # Under vmap, groups of scenarios one after the other: a group's set-up and loop stay in cache
+    # (seed half car, 12 modes: 1024 scenarios at once 1617/s, in groups of 256 1937/s).
+    return vmap_in_chunks(core, VMAP_GROUP)(beam, moving, road, contact, dt, gravity, undamaged, points)
 
 
 def simulate(
@@ -484,6 +526,7 @@ def simulate(
     dtype=None,
     checkpoint_every: int | None = None,
     acceleration_output: str = "equilibrium",
+    bridge_points=(),
 ) -> Result:
     """Simulate vehicles crossing a beam; returns a :class:`Result`.
 
@@ -509,6 +552,11 @@ def simulate(
     second-order accurate in Δt; ``"algorithmic"`` the HHT acceleration
     variable (what Abaqus reports), which for α < 0 satisfies the equation
     of motion at t + αΔt and is first order. They coincide for Newmark.
+    ``bridge_points`` (m, in [0, L]): positions whose beam deflection,
+    velocity and acceleration are computed inside the time loop
+    (``Result.bridge_*_at_points``). The same as ``Result.bridge_*(x)``
+    afterwards, but a caller who keeps only these (e.g. under ``vmap``)
+    has no modal histories stored.
 
     At t = 0 the vehicles are at rest in static equilibrium on the road, the
     bridge undeformed. Works under ``jit``, ``vmap`` and ``grad``; computes in
@@ -549,9 +597,28 @@ def simulate(
     if checkpoint_every is not None:
         v.check_int("checkpoint_every", checkpoint_every, 0)
     check_acceleration_output(acceleration_output)
-    return _run(beam, moving, road, contact, v.as_float(dt), v.as_float(gravity), undamaged_eigen(beam),
+    points = _check_points(bridge_points, beam)
+    return _run(beam, moving, road, contact, v.as_float(dt), v.as_float(gravity), undamaged_eigen(beam), points,
                 integrator=integrator, n_steps=n_steps, n_modes=n_modes, dtype=dtype,
                 checkpoint_every=checkpoint_every, acceleration_output=acceleration_output)
+
+
+def _check_points(points, beam: Beam):
+    """``bridge_points`` as a float array (n_p,), checked to lie on the span where concrete."""
+    if v.is_concrete(points):
+        pts = np.atleast_1d(np.asarray(points, dtype=float))
+        if pts.ndim != 1:
+            raise ValueError(f"bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
+        L = v.concrete_float(beam.length)
+        if not np.all(np.isfinite(pts)):
+            raise ValueError(f"bridge_points: must be finite positions (m), got {pts.tolist()}")
+        if L is not None and not np.all((pts >= 0) & (pts <= L)):
+            raise ValueError(f"bridge_points: must lie in [0, {L:g}] m, got {pts.tolist()}")
+        return jnp.asarray(pts)
+    pts = jnp.atleast_1d(jnp.asarray(points, dtype=float))
+    if pts.ndim != 1:
+        raise ValueError(f"bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
+    return pts
 
 
 def _check_dtype(dtype):

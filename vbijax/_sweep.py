@@ -37,7 +37,7 @@ from ._contact import LinearContact
 from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
 from ._io import _atomic_write
 from ._road import Profile, RandomRoad
-from ._simulate import _check_beam, _check_dtype, check_acceleration_output, integrate, prepare
+from ._simulate import TRAILING_MAX_MODES, _check_beam, _check_dtype, check_acceleration_output, integrate, prepare
 from ._small import matvec
 from ._vehicle import MovingVehicle
 
@@ -82,10 +82,6 @@ def _emitter(outputs, system, stepper, shapes_mid, shapes_pts, acceleration_outp
         return out
 
     return emit
-
-
-#: Largest modal basis stepped with the scenario axis last (see ``_loop_chunk``).
-TRAILING_MAX_MODES = 32
 
 
 #: Set-up fields that do not depend on the bridge's damage: the vehicle's and its tyres' (with Δt),
