@@ -59,8 +59,10 @@ def main(argv=None):
     opts = vb.CPU_COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
 
     def crossing(f, n_modes):
-        res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=10.0, dt=1e-3, road=road, n_modes=n_modes)
-        return res.vehicle_acceleration, res.bridge_acceleration(HALF_BEAM["length"] / 2)
+        # Midspan computed inside the time loop (bridge_points), as vb.sweep does: no modal histories kept.
+        res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=10.0, dt=1e-3, road=road, n_modes=n_modes,
+                          bridge_points=[HALF_BEAM["length"] / 2])
+        return res.vehicle_acceleration, res.bridge_acceleration_at_points[:, 0]
 
     for n_modes in (None, 12):
         label = "all 99 modes" if n_modes is None else f"{n_modes} modes"

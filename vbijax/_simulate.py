@@ -386,8 +386,11 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
 TRAILING_MAX_MODES = 32
 
 
-#: Scenarios per group of a ``vmap`` of :func:`simulate` (see :func:`~vbijax._batching.vmap_in_chunks`).
-VMAP_GROUP = 256
+#: Scenarios per group of a ``vmap`` of :func:`simulate` (see :func:`~vbijax._batching.vmap_in_chunks`):
+#: small enough that a group's set-up and time loop work in cache. Seed half car, 1024 scenarios,
+#: groups interleaved in one process: 12 modes 2257–2293 crossings/s in groups of 16, 2102–2175 of
+#: 32, 1693–1803 of 256, 1628 all at once; all 99 modes 290 of 16, 166 of 256, 140 at once.
+VMAP_GROUP = 16
 
 
 #: Reverse-mode memory (bytes) up to which the default keeps every step's carry.
@@ -504,8 +507,7 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, *, integra
             bridge_velocity_at_points=hist["vp"], bridge_acceleration_at_points=hist["ap"],
         )
 
-    # Under vmap, groups of scenarios one after the other: a group's set-up and loop stay in cache
-    # (seed half car, 12 modes: 1024 scenarios at once 1617/s, in groups of 256 1937/s).
+    # Under vmap, groups of scenarios one after the other: a group's set-up and loop stay in cache.
     return vmap_in_chunks(core, VMAP_GROUP)(beam, moving, road, contact, dt, gravity, undamaged, points)
 
 
