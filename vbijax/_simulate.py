@@ -562,7 +562,10 @@ def simulate(
 
     At t = 0 the vehicles are at rest in static equilibrium on the road, the
     bridge undeformed. Works under ``jit``, ``vmap`` and ``grad``; computes in
-    float64 (enable JAX's x64 mode).
+    float64 (enable JAX's x64 mode). Under ``vmap`` the scenarios run in
+    groups of :data:`VMAP_GROUP`, with up to :data:`TRAILING_MAX_MODES` modes
+    stepped with the scenario axis last (:mod:`vbijax._batching`); values and
+    derivatives are those of the plain ``vmap``.
     """
     v.require_x64("simulate")
     if not isinstance(beam, Beam):
