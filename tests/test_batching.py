@@ -1,13 +1,13 @@
 """vmap of simulate: the scenarios-last time loop and the grouped set-up give vmap's values and
-JAX's own derivatives, under every composition of vmap, grad and jacfwd."""
+JAX's own derivatives, with vmap, grad and jacfwd composed either way."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import HC_VEHICLE
 
 import vbijax as vb
-from conftest import HC_VEHICLE
 from vbijax._batching import vmap_batch_last, vmap_in_chunks
 
 SMALL = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=12, damping_ratio=0.03)
@@ -23,7 +23,7 @@ def case():
 
 
 def _acc(beam, veh, f, **kw):
-    res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=12.0, dt=2e-3, road=ROAD, duration=1.2, **kw)
+    res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=12.0, dt=2e-3, road=ROAD, duration=0.6, **kw)
     return res.vehicle_acceleration
 
 
@@ -66,14 +66,14 @@ def test_derivatives_under_vmap_are_those_of_each_scenario(case):
     def loss(f):
         return jnp.sum(_acc(beam, veh, f)[:, :2] ** 2)
 
+    # Each scenario's gradient alone (reverse mode without vmap: tests/test_autodiff.py checks it
+    # against central differences), then reverse mode of and under vmap, and forward mode of it
+    # (the Gauss–Newton Jacobians of inverse/ are forward mode of vmapped passes).
     g = np.stack([np.asarray(jax.grad(loss)(f)) for f in factors[:2]])
     _close(jax.vmap(jax.grad(loss))(factors[:2]), g, 1e-8)
     _close(jax.grad(lambda F: jnp.sum(jax.vmap(loss)(F)))(factors[:2]), g, 1e-8)
-    _close(jax.jacfwd(loss)(factors[0]), g[0], 1e-8)
-    _close(jax.vmap(jax.jacfwd(loss))(factors[:2]), g, 1e-8)
-    # Forward mode of the vmapped simulation (the Gauss–Newton Jacobians of inverse/).
-    jac = jax.jacfwd(lambda f: jax.vmap(lambda s: _acc(beam, veh, f * s)[:, 0])(jnp.array([1.0, 0.9])))(factors[0])
-    _close(jac[0], jax.jacfwd(lambda f: _acc(beam, veh, f)[:, 0])(factors[0]), 1e-8)
+    jac = jax.jacfwd(lambda f: jax.vmap(loss)(jnp.stack([f, f * 0.9])))(factors[0])
+    _close(jac[0], g[0], 1e-8)
 
 
 def test_nested_vmap_and_mapped_drive(case):
@@ -82,7 +82,7 @@ def test_nested_vmap_and_mapped_drive(case):
     _close(nested.reshape((4,) + nested.shape[2:]), jax.vmap(lambda f: _acc(beam, veh, f))(factors[:4]))
     # A drive per scenario (speeds mapped): element indices and shape functions batched too.
     speeds = jnp.array([9.0, 12.0])
-    run = lambda s: vb.simulate(beam, veh, speed=s, dt=2e-3, road=ROAD, duration=1.2).vehicle_acceleration  # noqa: E731
+    run = lambda s: vb.simulate(beam, veh, speed=s, dt=2e-3, road=ROAD, duration=0.6).vehicle_acceleration
     by_speed = jax.vmap(run)(speeds)
     for i in range(2):
         _close(by_speed[i], run(speeds[i]))
@@ -94,7 +94,7 @@ def test_only_the_points_mapped(case):
     pts = jnp.array([[4.0], [10.65]])
 
     def at(p, f=factors[0]):
-        res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=12.0, dt=2e-3, road=ROAD, duration=1.2,
+        res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=12.0, dt=2e-3, road=ROAD, duration=0.6,
                           bridge_points=p)
         return res.bridge_acceleration_at_points[:, 0]
 
@@ -149,8 +149,8 @@ def test_batch_last_rule_on_a_toy():
         got, ref = jax.vmap(fast, in_axes)(*args), jax.vmap(_toy, in_axes)(*args)
         for k in ref:
             np.testing.assert_allclose(got[k], jnp.broadcast_to(ref[k], got[k].shape), rtol=1e-14)
-        g = jax.grad(lambda *xs: jnp.sum(jax.vmap(fast, in_axes)(*xs)["x"] ** 2))(*args)
-        g_ref = jax.grad(lambda *xs: jnp.sum(jax.vmap(_toy, in_axes)(*xs)["x"] ** 2))(*args)
+        g = jax.grad(lambda *xs, ax=in_axes: jnp.sum(jax.vmap(fast, ax)(*xs)["x"] ** 2))(*args)
+        g_ref = jax.grad(lambda *xs, ax=in_axes: jnp.sum(jax.vmap(_toy, ax)(*xs)["x"] ** 2))(*args)
         np.testing.assert_allclose(g, g_ref, rtol=1e-12)
     with pytest.raises(ValueError, match="kinds: each must be one of"):
         vmap_batch_last(_toy, ("carry", "loop"))

@@ -34,7 +34,7 @@ def _flat(fun):
 
     def call(*args):
         leaves, tree = jax.tree_util.tree_flatten(args)
-        return tree, leaves, (lambda *xs: fun(*jax.tree_util.tree_unflatten(tree, xs)))
+        return leaves, (lambda *xs: fun(*jax.tree_util.tree_unflatten(tree, xs)))
 
     return call
 
@@ -108,8 +108,8 @@ def vmap_batch_last(fun, kinds, forward=None):
         if len(args) != len(kinds):
             raise ValueError(f"kinds: one per argument, got {len(kinds)} for {len(args)} arguments")
         leaf_kinds = [k for k, a in zip(kinds, args) for _ in jax.tree_util.tree_leaves(a)]
-        tree, leaves, flat_fun = _flat(fun)(*args)
-        _, _, flat_forward = _flat(forward)(*args)
+        leaves, flat_fun = _flat(fun)(*args)
+        _, flat_forward = _flat(forward)(*args)
 
         @jax.custom_batching.custom_vmap
         def batched(*xs):
@@ -143,7 +143,7 @@ def vmap_in_chunks(fun, size: int):
         raise ValueError(f"size: must be >= 1, got {size!r}")
 
     def call(*args):
-        tree, leaves, flat_fun = _flat(fun)(*args)
+        leaves, flat_fun = _flat(fun)(*args)
 
         @jax.custom_batching.custom_vmap
         def batched(*xs):

@@ -21,13 +21,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _validate as v
+from ._batching import vmap_batch_last, vmap_in_chunks
 from ._beam import Beam, hermite, interpolate, locate, undamaged_eigen
 from ._compile import jit, small_loops
 from ._contact import LinearContact, solve_axle_forces
-from ._batching import vmap_batch_last, vmap_in_chunks
-from ._small import matvec, rpad
 from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
 from ._road import Profile
+from ._small import matvec, rpad
 from ._vehicle import MovingForce, MovingVehicle, axle_travel, exit_time, step_count
 
 
