@@ -279,7 +279,10 @@ def minimise(fun, problem, params0, settings: Optimizer, *, precondition=None, a
         # final params (a separate evaluation would compile one more program).
         final = np.array(optax.tree_utils.tree_get(state, "value"))
     else:
-        final = np.array(_values(problem, params, fun=fun))
+        # The active starts only: an inactive start is never evaluated.
+        idx = np.flatnonzero(active)
+        final = np.full(n_starts, np.inf)
+        final[idx] = np.asarray(_values(problem, jax.tree_util.tree_map(lambda a: a[idx], params), fun=fun))
     final[~active] = np.inf
     final[failed] = failed_value[failed]
     bad = ~np.isfinite(final) & active & ~failed

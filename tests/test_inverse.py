@@ -340,6 +340,14 @@ def test_inactive_starts_are_never_evaluated_and_the_active_one_runs_as_if_alone
     np.testing.assert_allclose(np.asarray(trace.params["x"][0]), np.asarray(alone.params["x"][0]), rtol=1e-12)
     # L-BFGS's final objective is the line search's value at the final point.
     assert trace.values[0] == pytest.approx(float(_bowl(centre, {"x": trace.params["x"][0]})), rel=1e-12, abs=1e-300)
+    # Adam's final objective is evaluated for the active start alone.
+    _EVALUATIONS.clear()
+    adam = inverse.Optimizer("adam", max_iter=5, learning_rate=0.1, tol=1e-12)
+    trace = inverse.minimise(_bowl_counted, centre, params0, adam, active=[True, False, False], progress=False)
+    jax.effects_barrier()
+    seen = np.asarray(_EVALUATIONS).reshape(-1, 2)
+    assert len(seen) == 6 and not np.any(seen >= 7.0) and np.all(np.isinf(trace.values[1:]))
+    assert trace.values[0] == pytest.approx(float(_bowl(centre, {"x": trace.params["x"][0]})), rel=1e-12)
     with pytest.raises(ValueError, match="active"):
         inverse.minimise(_bowl, centre, params0, lbfgs, active=[False, False, False], progress=False)
     with pytest.raises(ValueError, match="active"):
