@@ -183,7 +183,7 @@ class Result:
     modal coordinates with ``mode_shapes`` (n_dof, n_modes) and
     ``modal_stiffness`` ω² (n_modes,) 1/s²;
     ``contact_residual`` (n_t,) relative residual of the contact solve;
-    ``points`` (n_p,) m, the ``bridge_points`` of :func:`simulate`, and
+    ``points`` (n_p,) m, the ``bridge_points`` of :func:`simulate` (as given, float64), and
     ``bridge_{displacement,velocity,acceleration}_at_points`` (n_t, n_p)
     the beam's response there (as :meth:`bridge_displacement` etc. give it,
     computed inside the time loop; ``None`` in a result built without them).
@@ -381,8 +381,8 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
 
 
 #: Largest modal basis whose time loop runs with the scenario axis last under ``vmap`` (and in
-#: :func:`~vbijax.sweep`); with more modes the leading axis is faster (seed beam, all 99 modes:
-#: 85 against 47 crossings/s).
+#: :func:`~vbijax.sweep`); with more modes the leading axis is as fast or faster (seed beam, all
+#: 99 modes: sweep 85 against 47 crossings/s; vmap in groups of 16, 285–325 against 259–305).
 TRAILING_MAX_MODES = 32
 
 
@@ -610,20 +610,17 @@ def simulate(
 
 def _check_points(points, beam: Beam):
     """``bridge_points`` as a float array (n_p,), checked to lie on the span where concrete."""
-    if v.is_concrete(points):
-        pts = np.atleast_1d(np.asarray(points, dtype=float))
-        if pts.ndim != 1:
-            raise ValueError(f"bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
+    concrete = v.is_concrete(points)
+    pts = (np if concrete else jnp).atleast_1d((np if concrete else jnp).asarray(points, dtype=float))
+    if pts.ndim != 1:
+        raise ValueError(f"bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
+    if concrete:
         L = v.concrete_float(beam.length)
         if not np.all(np.isfinite(pts)):
             raise ValueError(f"bridge_points: must be finite positions (m), got {pts.tolist()}")
         if L is not None and not np.all((pts >= 0) & (pts <= L)):
             raise ValueError(f"bridge_points: must lie in [0, {L:g}] m, got {pts.tolist()}")
-        return jnp.asarray(pts)
-    pts = jnp.atleast_1d(jnp.asarray(points, dtype=float))
-    if pts.ndim != 1:
-        raise ValueError(f"bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
-    return pts
+    return jnp.asarray(pts)
 
 
 def _check_dtype(dtype):

@@ -69,4 +69,3 @@ def solve_small(a, b):
             acc = acc - a[i][j] * x[j]
         x[i] = acc / a[i][i]
     return jnp.stack(x, axis=0)
-
