@@ -19,6 +19,8 @@ JAX's own of the plain function, through a ``jax.custom_jvp`` whose rule is
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 from jax.custom_derivatives import SymbolicZero
@@ -27,16 +29,19 @@ from jax.custom_derivatives import SymbolicZero
 ARGUMENT_KINDS = ("carry", "const", "shared")
 
 
-def _flat(fun):
-    """``fun`` on the flat leaves of its arguments. The custom rules below pass their own stand-ins
-    (batching flags, symbolic zeros) in the arguments' structure, and the physics dataclasses
-    validate what they are built from: they are rebuilt only from real values."""
+def _on_leaves(fun, tree):
+    """``fun`` of the flat leaves of arguments with structure ``tree``. The custom rules below pass
+    their own stand-ins (batching flags, symbolic zeros) in the arguments' structure, and the
+    physics dataclasses validate what they are built from: they are rebuilt only from real values."""
+    return lambda *xs: fun(*jax.tree_util.tree_unflatten(tree, xs))
 
-    def call(*args):
-        leaves, tree = jax.tree_util.tree_flatten(args)
-        return leaves, (lambda *xs: fun(*jax.tree_util.tree_unflatten(tree, xs)))
 
-    return call
+def split_leading(a, n: int, size: int):
+    """``a`` (m, …) with m ≤ n·size as (n, size, …): padded at the end with copies of its last row."""
+    pad = n * size - a.shape[0]
+    if pad:
+        a = jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)], axis=0)
+    return a.reshape((n, size) + a.shape[1:])
 
 
 def _mapped_with(outs, ins):
@@ -61,12 +66,16 @@ def _mapped_with(outs, ins):
     return jax.tree_util.tree_map(tie, outs)
 
 
-def _differentiated_as(evaluate, fun):
-    """``evaluate`` (the same function as ``fun`` of flat leaves, batched its own way), differentiated as ``fun``."""
+def _batched_as(evaluate, rule, fun):
+    """``evaluate`` (a function of flat leaves) batched by ``rule(batched, axis_size, in_batched,
+    *leaves)`` (``batched``: the function itself, for nested ``vmap``), differentiated as ``fun``
+    (the same function, plain)."""
+    batched = jax.custom_batching.custom_vmap(evaluate)
+    batched.def_vmap(lambda axis_size, in_batched, *xs: rule(batched, axis_size, in_batched, *xs))
 
     @jax.custom_jvp
     def wrapped(*leaves):
-        return evaluate(*leaves)
+        return batched(*leaves)
 
     def jvp(primals, tangents):
         live = [not isinstance(t, SymbolicZero) for t in tangents]
@@ -104,31 +113,25 @@ def vmap_batch_last(fun, kinds, forward=None):
         if k not in ARGUMENT_KINDS:
             raise ValueError(f"kinds: each must be one of {ARGUMENT_KINDS}, got {k!r}")
 
+    def rule(batched, axis_size, in_batched, *xs, leaf_kinds):
+        def move(a, mapped, kind):
+            if mapped:
+                return jnp.moveaxis(a, 0, -1)
+            if kind == "carry":
+                return jnp.broadcast_to(a[..., None], a.shape + (axis_size,))
+            return a[..., None] if kind == "const" else a
+
+        out = batched(*map(move, xs, in_batched, leaf_kinds))
+        out = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, -1, 0), out)
+        return out, jax.tree_util.tree_map(lambda _: True, out)
+
     def call(*args):
         if len(args) != len(kinds):
             raise ValueError(f"kinds: one per argument, got {len(kinds)} for {len(args)} arguments")
         leaf_kinds = [k for k, a in zip(kinds, args) for _ in jax.tree_util.tree_leaves(a)]
-        leaves, flat_fun = _flat(fun)(*args)
-        _, flat_forward = _flat(forward)(*args)
-
-        @jax.custom_batching.custom_vmap
-        def batched(*xs):
-            return flat_forward(*xs)
-
-        @batched.def_vmap
-        def rule(axis_size, in_batched, *xs):
-            def move(a, mapped, kind):
-                if mapped:
-                    return jnp.moveaxis(a, 0, -1)
-                if kind == "carry":
-                    return jnp.broadcast_to(a[..., None], a.shape + (axis_size,))
-                return a[..., None] if kind == "const" else a
-
-            out = batched(*map(move, xs, in_batched, leaf_kinds))
-            out = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, -1, 0), out)
-            return out, jax.tree_util.tree_map(lambda _: True, out)
-
-        return _differentiated_as(batched, flat_fun)(*leaves)
+        leaves, tree = jax.tree_util.tree_flatten(args)
+        return _batched_as(_on_leaves(forward, tree), partial(rule, leaf_kinds=leaf_kinds),
+                           _on_leaves(fun, tree))(*leaves)
 
     return call
 
@@ -142,37 +145,26 @@ def vmap_in_chunks(fun, size: int):
     if size < 1:
         raise ValueError(f"size: must be >= 1, got {size!r}")
 
+    def rule(batched, axis_size, in_batched, *xs, flat_fun):
+        n = -(-axis_size // size)
+        group = -(-axis_size // n)  # groups as even as they can be: less padding
+
+        def one(parts):
+            it = iter(parts)
+            full = [next(it) if m else a for a, m in zip(xs, in_batched)]
+            return jax.vmap(flat_fun, in_axes=[0 if m else None for m in in_batched])(*full)
+
+        parts = [split_leading(a, n, group) for a, m in zip(xs, in_batched) if m]
+        if n == 1:
+            out = one([p[0] for p in parts])
+        else:
+            out = jax.lax.map(one, parts)
+            out = jax.tree_util.tree_map(lambda a: a.reshape((n * group,) + a.shape[2:])[:axis_size], out)
+        return out, jax.tree_util.tree_map(lambda _: True, out)
+
     def call(*args):
-        leaves, flat_fun = _flat(fun)(*args)
-
-        @jax.custom_batching.custom_vmap
-        def batched(*xs):
-            return flat_fun(*xs)
-
-        @batched.def_vmap
-        def rule(axis_size, in_batched, *xs):
-            n = -(-axis_size // size)
-            group = -(-axis_size // n)  # groups as even as they can be: less padding
-            pad = n * group - axis_size
-
-            def split(a):
-                if pad:
-                    a = jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)], axis=0)
-                return a.reshape((n, group) + a.shape[1:])
-
-            def one(parts):
-                it = iter(parts)
-                full = [next(it) if m else a for a, m in zip(xs, in_batched)]
-                return jax.vmap(flat_fun, in_axes=[0 if m else None for m in in_batched])(*full)
-
-            parts = [split(a) for a, m in zip(xs, in_batched) if m]
-            if n == 1:
-                out = one([p[0] for p in parts])
-            else:
-                out = jax.lax.map(one, parts)
-                out = jax.tree_util.tree_map(lambda a: a.reshape((n * group,) + a.shape[2:])[:axis_size], out)
-            return out, jax.tree_util.tree_map(lambda _: True, out)
-
-        return _differentiated_as(batched, flat_fun)(*leaves)
+        leaves, tree = jax.tree_util.tree_flatten(args)
+        flat_fun = _on_leaves(fun, tree)
+        return _batched_as(flat_fun, partial(rule, flat_fun=flat_fun), flat_fun)(*leaves)
 
     return call

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _validate as v
-from ._batching import vmap_batch_last, vmap_in_chunks
+from ._batching import split_leading, vmap_batch_last, vmap_in_chunks
 from ._beam import Beam, hermite, interpolate, locate, undamaged_eigen
 from ._compile import jit, small_loops
 from ._contact import LinearContact, solve_axle_forces
@@ -444,14 +444,9 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
         _, hist = jax.lax.scan(body, state0, rest)
     else:
         n_blocks = -(-n // block)
-        pad = n_blocks * block - n
-
-        def blocks(a):
-            a = jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)], axis=0) if pad else a
-            return a.reshape((n_blocks, block) + a.shape[1:])
-
         run_block = jax.checkpoint(lambda st, blk: jax.lax.scan(body, st, blk))
-        _, hist = jax.lax.scan(run_block, state0, jax.tree_util.tree_map(blocks, rest))
+        _, hist = jax.lax.scan(run_block, state0,
+                               jax.tree_util.tree_map(lambda a: split_leading(a, n_blocks, block), rest))
         hist = jax.tree_util.tree_map(lambda a: a.reshape((n_blocks * block,) + a.shape[2:])[:n], hist)
     return jax.tree_util.tree_map(lambda a0, a: jnp.concatenate([a0[None], a], axis=0), emit(state0), hist)
 
@@ -611,7 +606,8 @@ def simulate(
 def _check_points(points, beam: Beam):
     """``bridge_points`` as a float array (n_p,), checked to lie on the span where concrete."""
     concrete = v.is_concrete(points)
-    pts = (np if concrete else jnp).atleast_1d((np if concrete else jnp).asarray(points, dtype=float))
+    xp = np if concrete else jnp
+    pts = xp.atleast_1d(xp.asarray(points, dtype=float))
     if pts.ndim != 1:
         raise ValueError(f"bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
     if concrete:
