@@ -49,10 +49,10 @@ ESTIMATED = ("body_mass", "pitch_inertia", "front_axle_mass", "rear_axle_mass", 
              "rear_suspension_stiffness", "front_tyre_stiffness", "rear_tyre_stiffness")
 
 
-def measurements(fine, vehicle, factors, road, key):
-    keys = jax.random.split(key, len(SPEEDS))
+def measurements(fine, vehicle, factors, road, key, speeds=SPEEDS):
+    keys = jax.random.split(key, len(speeds))
     return [inverse.synthetic_measurement(fine, vehicle, s, 5e-4, factors=factors, road=road, noise=0.05, key=k)
-            for s, k in zip(SPEEDS, keys)]
+            for s, k in zip(speeds, keys)]
 
 
 def score(result, model, zone):
@@ -82,9 +82,9 @@ def score(result, model, zone):
 
 
 def run_case(name, fine, model, vehicle, zone, road, *, road_estimate=False, vehicle_off=None, key, outdir,
-             options=None):
+             options=None, speeds=SPEEDS):
     truth = None if zone is None else vb.zone_factors(fine, *zone)
-    data = measurements(fine, vehicle, truth, road, key)
+    data = measurements(fine, vehicle, truth, road, key, speeds)
     kwargs = dict(options or {})
     ident_vehicle = vehicle
     if vehicle_off is not None:
@@ -114,6 +114,8 @@ def main(argv=None):
                         help="frequency band (Hz) of the misfit in the road cases (default 0–8 Hz: bridge mode 1 "
                              "and the body modes, without the road-excited axle-hop resonances that the 1 ms model "
                              "damps numerically more than the 0.5 ms data); 0 0 for the time domain")
+    parser.add_argument("--speeds", type=float, nargs="+", default=list(SPEEDS),
+                        help="pass speeds (m/s), one pass each (default 8 10 12)")
     parser.add_argument("--n-modes", type=int, default=24, help="bridge modes of the identification model (0: all)")
     args = parser.parse_args(argv)
     if args.out is not None:
@@ -146,7 +148,7 @@ def main(argv=None):
         if spec["road"] is not None and args.road_band[1] > 0:
             extra = {"misfit": "frequency", "band": tuple(args.road_band)}
         results[name] = run_case(name, fine, model, vehicle, key=jax.random.PRNGKey(100 + i), outdir=args.out,
-                                 options={**options, **extra}, **spec)
+                                 options={**options, **extra}, speeds=tuple(args.speeds), **spec)
     covers = []
     if args.coverage_cases and (not args.only or "coverage" in args.only):
         for j in range(args.coverage_cases):
@@ -154,7 +156,7 @@ def main(argv=None):
             start = rng.uniform(1.0, BEAM["length"] - 1.0 - length)
             z = (start, start + length, rng.uniform(0.1, 0.4))
             r = run_case(f"coverage_{j:02d}", fine, model, vehicle, z, None, key=jax.random.PRNGKey(1000 + j),
-                         outdir=None, options=options)
+                         outdir=None, options=options, speeds=tuple(args.speeds))
             covers.append(r["coverage"])
         results["coverage"] = {"mean": float(np.mean(covers)), "per_case": covers}
     lines = ["| case | reached | located (±1 m) | mean loss in zone | peak loss | max loss elsewhere | χ²/datum "

@@ -11,6 +11,7 @@ descent through the differentiable simulator :func:`vbijax.simulate`.
 * :class:`Optimizer` — optax L-BFGS (zoom line search) or Adam, multi-start;
 * :func:`identify` → :class:`Identification` (factors, 90 % Laplace interval, zones);
 * :func:`laplace` / :class:`Posterior` — the Gauss–Newton posterior;
+* :func:`sample_posterior` → :class:`PosteriorSamples` — the full posterior by NUTS (blackjax, optional);
 * :func:`plot_identification` — identified vs true field with the band.
 """
 
@@ -21,6 +22,7 @@ from ._optimise import Optimizer, minimise
 from ._parametrisation import DamageBasis, Regularisation
 from ._plot import plot_identification
 from ._result import Identification, find_zones
+from ._sampling import PosteriorSamples, log_density, sample_posterior
 from ._synthetic import synthetic_measurement
 from ._uncertainty import Posterior, laplace
 from ._unknowns import RoadEstimate, VehicleEstimate
@@ -29,4 +31,5 @@ __all__ = [
     "Measurement", "load_csv", "load_npz", "estimate_noise", "DamageBasis", "Regularisation", "VehicleEstimate",
     "RoadEstimate", "Misfit", "Problem", "objective", "Optimizer", "minimise", "identify", "crossing_time",
     "Identification", "find_zones", "synthetic_measurement", "Posterior", "laplace", "plot_identification",
+    "PosteriorSamples", "sample_posterior", "log_density",
 ]

@@ -413,4 +413,5 @@ def identify(
         road_std=road_std, noise=noise, chi2_per_datum=chi2, element_length=L / beam.n_elements,
         threshold=threshold, converged=converged, n_iterations=n_iter,
         elapsed=time.perf_counter() - t0, params=jax.tree_util.tree_map(np.asarray, nat), posterior=post,
+        problem=problem,
     )

@@ -49,7 +49,11 @@ class Identification(ElementGrid):
     ``threshold`` the default EI loss for :meth:`zones`; ``converged``
     whether the selected start met the tolerance; ``elapsed`` s wall clock.
     ``params`` the natural unknowns at the optimum and ``posterior`` the
-    :class:`~inverse.Posterior` (or ``None``).
+    :class:`~inverse.Posterior` (or ``None``). ``problem``: the
+    :class:`~inverse.Problem` of the final fit (records, noise levels as
+    first given, priors with the refit's sparsity weights), for evaluating
+    :func:`~inverse.objective` at other points or sampling the posterior
+    (:func:`~inverse.sample_posterior`).
     """
 
     stiffness_factors: np.ndarray
@@ -73,6 +77,7 @@ class Identification(ElementGrid):
     elapsed: float
     params: dict
     posterior: object
+    problem: object = None
 
     @property
     def loss(self) -> np.ndarray:

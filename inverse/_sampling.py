@@ -1,0 +1,290 @@
+"""The full posterior of an identification by NUTS (blackjax), preconditioned by its Laplace approximation.
+
+The Laplace interval (:mod:`inverse._uncertainty`) is local: it is centred on
+the optimum, ignores the bound ``loss ≥ 0`` and cannot see a posterior that
+is far from Gaussian, such as the width–severity trade-off of a zone when
+the road is unknown. :func:`sample_posterior` draws from the posterior
+itself with the No-U-Turn Sampler (Hoffman & Gelman 2014) of blackjax, an
+optional dependency (``pip install "vbijax[sampling]"``).
+
+Target density, in the optimiser's free variables ``x`` (damage ``z``,
+whitened road and vehicle variables):
+
+    log p(x) = −(½χ²(x) + R(x)) + Σ_k [log σ(z_k/s) + log sech²(u_k/c)],
+
+the objective of :func:`~inverse.identify` plus the log-Jacobian of
+``z → w = c·tanh(u/c)`` with ``u = s·softplus(z/s)`` (``c = 1 − f_min``, ``s``
+the basis' sharpness): the priors are densities with respect to the
+saturated weights ``w`` in [0, c), which for the per-element basis are the
+element losses themselves. (Without that term the density in ``z`` would
+be flat where the softplus is: improper.) The noise levels are those behind
+the Laplace intervals (re-estimated from the residuals where they were not
+given), and the priors those of the final fit (the refit's sparsity
+weights).
+
+The chains run in the whitened variables ``ξ`` of the Laplace posterior,
+``x = x̂ + L ξ`` with ``L Lᵀ`` its covariance (the damage block taken in
+``z`` as in ``u``: the softplus has unit slope where the losses are), so
+that the target is close to a standard normal where the approximation holds
+and NUTS needs only a step size: tuned by dual averaging during the warm-up
+(target acceptance 0.8), one chain after another, each from the optimum.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from vbijax._compile import jit
+from vbijax._io import ElementGrid
+
+from ._loss import objective
+from ._optimise import Whitened, flatten, layout
+
+#: Steps per compiled block (the progress bar advances by blocks).
+BLOCK = 25
+
+
+def _log_jacobian(problem, z):
+    """Σ_k log |dw_k/dz_k| of the free damage variables ``z`` (module docstring)."""
+    s = problem.basis.sharpness
+    c = 1.0 - problem.basis.lower
+    u = problem.basis.weights(z)
+    a = u / c
+    # log sech²(a) = 2·(log 2 − a − log(1 + e^(−2a))), a ≥ 0
+    log_sech2 = 2.0 * (math.log(2.0) - a - jnp.log1p(jnp.exp(-2.0 * a)))
+    return jnp.sum(jax.nn.log_sigmoid(z / s) + log_sech2)
+
+
+def log_density(problem, params: dict):
+    """Unnormalised log posterior at the free variables ``params`` (module docstring)."""
+    return -objective(problem, params) + _log_jacobian(problem, params["damage"])
+
+
+def _whitened_log_density(w: Whitened, xi):
+    return log_density(w.problem, w.params(xi))
+
+
+def _nuts(w: Whitened, step_size, max_doublings: int):
+    import blackjax
+
+    return blackjax.nuts(partial(_whitened_log_density, w), step_size, jnp.ones(w.origin.size),
+                         max_num_doublings=max_doublings)
+
+
+@partial(jit, static_argnames=("max_doublings",))
+def _warmup(w: Whitened, state, da_state, keys, *, max_doublings: int):
+    from blackjax.adaptation.step_size import dual_averaging_adaptation
+
+    _, update, _ = dual_averaging_adaptation(0.8)
+
+    def body(carry, key):
+        state, da = carry
+        state, info = _nuts(w, jnp.exp(da.log_step_size), max_doublings).step(key, state)
+        # A divergent transition reports acceptance 0 or NaN: either way "too large a step".
+        da = update(da, jnp.nan_to_num(info.acceptance_rate, nan=0.0))
+        return (state, da), (info.is_divergent, info.num_integration_steps)
+
+    (state, da_state), (div, n) = jax.lax.scan(body, (state, da_state), keys)
+    return state, da_state, div, n
+
+
+@partial(jit, static_argnames=("max_doublings",))
+def _sample(w: Whitened, state, step_size, keys, *, max_doublings: int):
+    kernel = _nuts(w, step_size, max_doublings)
+
+    def body(state, key):
+        state, info = kernel.step(key, state)
+        return state, (state.position, info.is_divergent, info.acceptance_rate, info.num_integration_steps)
+
+    return jax.lax.scan(body, state, keys)
+
+
+@jit
+def _natural(w: Whitened, xis):
+    """Factors (n, n_elements) and the natural nuisance unknowns of whitened samples ``xis`` (n, P)."""
+
+    def one(xi):
+        nat = w.problem.natural_from_free(w.params(xi))
+        out = {"factors": w.problem.factors(nat)}
+        if "road" in nat:
+            out["road"] = w.problem.road_estimate.elevation(nat["road"])
+        if "vehicle" in nat:
+            nom = jnp.asarray(w.problem.vehicle_nominal)
+            out["vehicle"] = nom * jnp.exp(w.problem.vehicle_estimate.prior_std * nat["vehicle"])
+        return out
+
+    return jax.vmap(one)(xis)
+
+
+def _split_rhat(x):
+    """Split-R̂ (Gelman et al. 2013) of draws ``x`` (n_chains, n_samples, ...) per trailing index."""
+    n = x.shape[1] // 2
+    halves = np.concatenate([x[:, :n], x[:, n:2 * n]], axis=0)
+    within = halves.var(axis=1, ddof=1).mean(axis=0)
+    between = n * halves.mean(axis=1).var(axis=0, ddof=1)
+    var = (n - 1) / n * within + between / n
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(within > 0, np.sqrt(var / within), 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class PosteriorSamples(ElementGrid):
+    """Draws from the posterior of an identification (:func:`sample_posterior`).
+
+    ``samples`` (n_chains, n_samples, n_elements): stiffness factors;
+    ``stiffness_factors`` (n_elements,) their posterior mean; ``road``
+    (n_chains, n_samples, n_road) m, estimated road elevations at the
+    identification's stations (``None`` when the road was not estimated);
+    ``vehicle`` (n_chains, n_samples, n_vehicles, n_names) estimated vehicle
+    fields in their units (``None``); ``level`` of :attr:`lower`/:attr:`upper`;
+    ``element_length`` m. Diagnostics per chain: ``step_size``,
+    ``acceptance`` (mean acceptance probability), ``divergences`` (count after
+    the warm-up), ``mean_steps`` (leapfrog steps per draw).
+    """
+
+    samples: np.ndarray
+    stiffness_factors: np.ndarray
+    road: np.ndarray | None
+    vehicle: np.ndarray | None
+    level: float
+    element_length: float
+    step_size: np.ndarray
+    acceptance: np.ndarray
+    divergences: np.ndarray
+    mean_steps: np.ndarray
+
+    @property
+    def flat(self) -> np.ndarray:
+        """(n_chains·n_samples, n_elements) all draws."""
+        return self.samples.reshape(-1, self.samples.shape[-1])
+
+    @property
+    def std(self) -> np.ndarray:
+        return self.flat.std(axis=0)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """(n_elements,) lower end of the central interval of ``level`` (quantile)."""
+        return np.quantile(self.flat, 0.5 - 0.5 * self.level, axis=0)
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.quantile(self.flat, 0.5 + 0.5 * self.level, axis=0)
+
+    @property
+    def rhat(self) -> np.ndarray:
+        """(n_elements,) split-R̂ of the factors (≈ 1 for chains that agree; > 1.01 asks for more draws)."""
+        return _split_rhat(self.samples)
+
+    def covers(self, true_factors) -> np.ndarray:
+        """(n_elements,) bool: the interval holds the true factor of each element."""
+        t = np.asarray(true_factors, float)
+        if t.shape != self.stiffness_factors.shape:
+            raise ValueError(f"true_factors: must have shape {self.stiffness_factors.shape}, got {t.shape}")
+        return (t >= self.lower) & (t <= self.upper)
+
+    def mean_loss(self, start: float, end: float) -> np.ndarray:
+        """(n_chains·n_samples,) draws of the mean EI loss over the elements centred in [start, end] m."""
+        x = self.element_centres
+        inside = (x >= start) & (x <= end)
+        if not inside.any():
+            raise ValueError(f"start/end: no element centre lies in [{start:g}, {end:g}] m")
+        return 1.0 - self.flat[:, inside].mean(axis=1)
+
+
+def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_chains: int = 2, key=None,
+                     level: float | None = None, max_tree_depth: int = 6, progress: bool = True) -> PosteriorSamples:
+    """Draw from the posterior of an :func:`~inverse.identify` result by NUTS (module docstring).
+
+    ``result``: an :class:`~inverse.Identification` computed with
+    ``uncertainty=True`` (its Laplace covariance preconditions the chains).
+    ``n_chains`` chains of ``n_warmup`` tuning steps and ``n_samples``
+    draws, one after another, from the ``jax.random`` ``key`` (default
+    ``PRNGKey(0)``). ``max_tree_depth``: at most 2^depth leapfrog steps
+    (each a gradient of the whole multi-pass simulation) per draw.
+    ``level``: of the quantile interval (default the result's).
+
+    Cost: about ``mean_steps`` gradients per draw; near a Gaussian posterior,
+    3–7 after the Laplace whitening.
+    """
+    try:
+        import blackjax  # noqa: F401
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise ImportError('sample_posterior needs blackjax: pip install "vbijax[sampling]"') from None
+    from blackjax.adaptation.step_size import dual_averaging_adaptation
+
+    if getattr(result, "problem", None) is None or not hasattr(result, "params"):
+        raise ValueError(f"result: must be an inverse.Identification from inverse.identify, got {type(result).__name__}")
+    if result.posterior is None:
+        raise ValueError("result: computed with uncertainty=False; the sampler is preconditioned by the Laplace "
+                         "covariance, rerun identify with uncertainty=True")
+    for name, val, lo in (("n_samples", n_samples, 2), ("n_warmup", n_warmup, 0), ("n_chains", n_chains, 1),
+                          ("max_tree_depth", max_tree_depth, 1)):
+        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
+            raise ValueError(f"{name}: must be an integer >= {lo}, got {val!r}")
+    if max_tree_depth > 12:
+        raise ValueError(f"max_tree_depth: must be <= 12 (2^12 gradients per draw), got {max_tree_depth}")
+    level = result.level if level is None else level
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level: must lie in (0, 1), got {level!r}")
+    key = jax.random.PRNGKey(0) if key is None else key
+
+    problem = dataclasses.replace(result.problem, sigmas=tuple(jnp.asarray(s) for s in result.noise))
+    nat = {k: jnp.asarray(v) for k, v in result.params.items()}
+    free = problem.free_from_natural(nat)
+    # Healthy elements sit where the softplus is flat (z → −∞); start where the density lives.
+    free["damage"] = jnp.maximum(free["damage"], -2.0 * problem.basis.sharpness)
+    cov = np.asarray(result.posterior.covariance)
+    chol = np.linalg.cholesky(0.5 * (cov + cov.T) + 1e-12 * np.trace(cov) / cov.shape[0] * np.eye(cov.shape[0]))
+    lay = layout(free)
+    w = Whitened(problem, flatten(free), jnp.asarray(chol), None, lay)
+
+    init_da, _, final_da = dual_averaging_adaptation(0.8)
+    blocks_w = [BLOCK] * (n_warmup // BLOCK) + ([n_warmup % BLOCK] if n_warmup % BLOCK else [])
+    blocks_s = [BLOCK] * (n_samples // BLOCK) + ([n_samples % BLOCK] if n_samples % BLOCK else [])
+    out = {"xi": [], "div": [], "acc": [], "steps": [], "eps": []}
+    bar = tqdm(total=n_chains * (n_warmup + n_samples), desc="posterior", disable=not progress, leave=False)
+    try:
+        for chain, ck in enumerate(jax.random.split(key, n_chains)):
+            state = _nuts(w, 0.5, max_tree_depth).init(jnp.zeros(w.origin.size))
+            if not np.isfinite(float(state.logdensity)):
+                raise ValueError("result: the log posterior is not finite at the optimum")
+            da = init_da(0.5)
+            keys = iter(jax.random.split(ck, len(blocks_w) + len(blocks_s)))
+            for n in blocks_w:
+                state, da, _, _ = _warmup(w, state, da, jax.random.split(next(keys), n), max_doublings=max_tree_depth)
+                bar.update(n)
+            eps = final_da(da) if n_warmup else jnp.asarray(0.5)
+            xs, div, acc, steps = [], [], [], []
+            for n in blocks_s:
+                state, (x, d, a, s) = _sample(w, state, eps, jax.random.split(next(keys), n),
+                                              max_doublings=max_tree_depth)
+                xs.append(x), div.append(d), acc.append(a), steps.append(s)
+                bar.update(n)
+            out["xi"].append(jnp.concatenate(xs))
+            out["div"].append(int(np.sum(np.concatenate([np.asarray(d) for d in div]))))
+            out["acc"].append(float(np.mean(np.concatenate([np.asarray(a) for a in acc]))))
+            out["steps"].append(float(np.mean(np.concatenate([np.asarray(s) for s in steps]))))
+            out["eps"].append(float(eps))
+    finally:
+        bar.close()
+
+    draws = _natural(w, jnp.concatenate(out["xi"]))
+    shape = (n_chains, n_samples)
+    factors = np.asarray(draws["factors"]).reshape(shape + (-1,))
+    road = np.asarray(draws["road"]).reshape(shape + (-1,)) if "road" in draws else None
+    vehicle = np.asarray(draws["vehicle"]).reshape(shape + np.shape(draws["vehicle"])[1:]) if "vehicle" in draws \
+        else None
+    return PosteriorSamples(
+        samples=factors, stiffness_factors=factors.reshape(-1, factors.shape[-1]).mean(axis=0), road=road,
+        vehicle=vehicle, level=float(level), element_length=float(result.element_length),
+        step_size=np.asarray(out["eps"]), acceptance=np.asarray(out["acc"]), divergences=np.asarray(out["div"]),
+        mean_steps=np.asarray(out["steps"]),
+    )

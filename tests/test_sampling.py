@@ -1,0 +1,89 @@
+"""inverse.sample_posterior: NUTS draws from the identification posterior (blackjax).
+
+Two closed-form checks on a 4-element bridge and one pass: with a flat
+likelihood the draws must reproduce the prior (the log-Jacobian of the
+free → loss map is what makes that density proper), and with informative
+data the posterior is close to Gaussian and must agree with the Laplace
+approximation. Both runs share one compiled sampler (same shapes).
+"""
+
+import numpy as np
+import pytest
+
+import inverse
+import vbijax as vb
+
+from conftest import HC_VEHICLE
+
+pytest.importorskip("blackjax")
+
+BEAM = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, damping_ratio=0.03)
+L2 = 25.0  # prior std 0.2 per element's loss
+
+
+@pytest.fixture(scope="module")
+def setup():
+    beam = vb.Beam.uniform(n_elements=4, **BEAM)
+    vehicle = vb.HalfCar(**HC_VEHICLE)
+    return beam, vehicle
+
+
+def _identify(beam, vehicle, record):
+    return inverse.identify(beam, vehicle, [record], regularisation=inverse.Regularisation(l2=L2), n_modes=4,
+                            n_starts=1, refit=False, progress=False)
+
+
+def test_flat_likelihood_gives_back_the_prior(setup):
+    beam, vehicle = setup
+    m = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, noise=0.0)
+    # Noise so large that the data carry no information: the posterior is the prior,
+    # each loss half-normal with σ = 1/√l2 (truncated at 0.95 = 4.75σ: negligible).
+    flat = inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration, m.channels, noise=np.array([1e6, 1e6]))
+    post = inverse.sample_posterior(_identify(beam, vehicle, flat), n_samples=300, n_warmup=100, progress=False)
+    loss = 1.0 - post.flat
+    sigma = 1.0 / np.sqrt(L2)
+    mean, std = sigma * np.sqrt(2 / np.pi), sigma * np.sqrt(1 - 2 / np.pi)
+    # Pooled over 4 independent elements, 2 chains × 300 draws: standard errors ≈ 0.004 (mean)
+    # and 0.003 (std) for independent draws; the tolerance allows an effective size down to ~1/8.
+    assert abs(loss.mean() - mean) < 0.025
+    assert abs(loss.std() - std) < 0.02
+    assert np.all(loss >= 0) and np.all(loss < 0.95)
+    assert np.all(post.divergences == 0) and np.all(post.rhat < 1.1)
+    assert post.samples.shape == (2, 300, 4) and post.road is None and post.vehicle is None
+
+
+def test_informative_data_agree_with_the_laplace_approximation(setup):
+    beam, vehicle = setup
+    factors = np.array([1.0, 0.7, 1.0, 1.0])
+    record = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, factors=factors, noise=0.05,
+                                           key=__import__("jax").random.PRNGKey(3), known_noise=True)
+    result = _identify(beam, vehicle, record)
+    post = inverse.sample_posterior(result, n_samples=300, n_warmup=100, progress=False)
+    # The damaged element is many standard deviations from the bound: a near-Gaussian
+    # posterior, whose mean and spread the Laplace approximation gives to first order.
+    j = 1
+    assert abs(post.stiffness_factors[j] - result.stiffness_factors[j]) < 0.5 * result.std[j]
+    assert 0.7 < post.std[j] / result.std[j] < 1.4
+    assert post.covers(factors)[j]
+    assert post.lower[j] < result.stiffness_factors[j] < post.upper[j]
+    np.testing.assert_allclose(post.mean_loss(5.0, 10.0), 1.0 - post.flat[:, j])
+
+
+def test_sample_posterior_bad_input(setup):
+    beam, vehicle = setup
+    m = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, noise=0.0)
+    flat = inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration, m.channels, noise=np.array([1.0, 1.0]))
+    result = inverse.identify(beam, vehicle, [flat], n_modes=4, n_starts=1, max_iter=1, refit=False,
+                              uncertainty=False, progress=False)
+    with pytest.raises(ValueError, match="uncertainty=False"):
+        inverse.sample_posterior(result)
+    with pytest.raises(ValueError, match="result: must be an inverse.Identification"):
+        inverse.sample_posterior(object())
+    with_unc = inverse.identify(beam, vehicle, [flat], n_modes=4, n_starts=1, max_iter=1, refit=False,
+                                progress=False)
+    with pytest.raises(ValueError, match="n_samples: must be an integer >= 2, got 1"):
+        inverse.sample_posterior(with_unc, n_samples=1)
+    with pytest.raises(ValueError, match="max_tree_depth: must be <= 12"):
+        inverse.sample_posterior(with_unc, max_tree_depth=20)
+    with pytest.raises(ValueError, match="level: must lie in"):
+        inverse.sample_posterior(with_unc, level=1.5)
