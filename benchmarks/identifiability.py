@@ -1,27 +1,27 @@
-"""How much the seed benchmark's data can say about the damage: a linearised (Fisher) analysis.
+"""How much the seed benchmark's data can say about the damage: distances between damage fields.
 
 The identification benchmark (``identify.py``) fits a 30 % EI loss over
-10.0–12.5 m from three noisy passes. This script asks, at the true unknowns,
-what any estimator could get from those data, by linearising the model
-there: with ``J_d`` and ``J_r`` the Jacobians of the weighted residuals with
-respect to the element losses and to the whitened road variables (the
-random-walk prior of :class:`inverse.RoadEstimate`, ``½‖ρ‖²``), the
-information about the losses is
+10.0–12.5 m from three noisy passes. This script asks what the data could
+tell apart at all. Data: the identification model's own noise-free response
+to the true field and road (no model error), weighted by the benchmark's
+noise levels. For a candidate field ``f`` the best fit to those data is
 
-    road known:    F = J_dᵀ J_d
-    road unknown:  S = J_dᵀ J_d − J_dᵀ J_r (J_rᵀ J_r + I)⁻¹ J_rᵀ J_d
+    road known:    V(f) = ½‖ε(f, r_true)‖²
+    road unknown:  V(f) = min_ρ ½‖ε(f, r(ρ))‖² + ½‖ρ‖²
 
-(the Schur complement: the road marginalised under its prior). Reported,
-for the misfit over 0–8 Hz (what the benchmark uses under the rough road)
-and over the whole band:
-
-* the posterior standard deviation of the mean loss over the true zone's
-  elements, ``√(wᵀ(F + l2·I)⁻¹w)``, with the default L2 prior (l2 = 25);
-* ``½Δχ² = ½ δᵀ F δ`` between the true field and alternatives δ away:
-  zones of the same integrated loss (0.75 m) and centre but other widths
-  (so other severities), and the best-fitting uniform loss. Alternatives
-  within ½Δχ² ≲ 1 of the truth fit the data as well as the truth does, to
-  within the noise: no estimator can tell them apart without a prior.
+with ``ε`` the weighted residuals in the misfit's domain and ``ρ`` the
+whitened road variables of :class:`inverse.RoadEstimate` (its random-walk
+prior). With the linear contact the response is exactly linear in the road
+for a given bridge, ``a(f, ρ) = a(f, 0) + J_r(f) ρ``, so the minimum over the
+road is one linear solve per candidate: no linearisation in the damage.
+``ΔV = V(f) − V(f_true)`` is the ½χ² by which the data prefer the truth
+(noise adds a fluctuation of about ``√(2ΔV)``): candidates with ``ΔV ≲ 1``
+fit as well as the truth, and only a prior can choose between them.
+Candidates: zones of the same integrated loss (0.75 m) and centre but other
+widths, and a uniform loss. Also reported, from the Fisher information at
+the truth (local), the posterior standard deviation of the mean loss over
+the true zone's elements with the default L2 prior (the road marginalised
+by a Schur complement).
 
 Noise as in the benchmark: 5 % of each channel's RMS on bounce and pitch at
 0.5 ms, its level as ``identify`` estimates it on the 1 ms grid. Run:
@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import jax
@@ -55,46 +56,48 @@ ZONE = (10.0, 12.5, 0.3)
 WIDTHS = (1.5, 2.0, 3.0, 4.0, 5.0)
 
 
-def jacobians(model, vehicle, speeds, factors, road_estimate, stations, rho):
-    """Per pass: accelerations' Jacobians (n_t, n_dof, n_elements) and (n_t, n_dof, n_road) at the truth."""
+UNIFORM = (0.06, 0.08, 0.10, 0.12, 0.14)
 
-    def passes(f, r):
+
+def simulator(model, vehicle, speeds, road_estimate, stations):
+    """``passes(f, ρ)``: vehicle accelerations (n_t, n_dof) of every pass for factors ``f`` and road ``ρ``."""
+
+    def passes(f, rho):
         beam = model.with_stiffness_factors(f)
-        road = road_estimate.profile(stations, r)
+        road = road_estimate.profile(stations, rho)
         return [vb.simulate(beam, vehicle, speed=s, dt=DT, road=road, n_modes=N_MODES,
                             duration=crossing_time(model.length, vehicle, s)).vehicle_acceleration
                 for s in speeds]
 
-    jac = jax.jit(jax.jacfwd(passes, argnums=(0, 1)))(factors, rho)
-    return [(np.asarray(jd), np.asarray(jr)) for jd, jr in jac]
+    return passes
 
 
-def weighted_rows(jac, sigma, channels, misfit):
-    """Rows of the whitened residual's Jacobian in the misfit's domain (n_rows, n_unknowns)."""
-    j = jac[:, channels, :] / sigma[None, :, None]
-    cols = [np.asarray(misfit.transform(jnp.asarray(j[:, :, k]), DT)).ravel() for k in range(j.shape[2])]
-    return np.stack(cols, axis=1)
+def weighted(x, sigma, channels, misfit):
+    """Recorded channels of ``x`` (n_t, n_dof[, k]) / σ in the misfit's domain, raveled: (rows[, k])."""
+    y = x[:, channels] / sigma[:, None] if x.ndim == 3 else x[:, channels] / sigma
+    if y.ndim == 2:
+        return np.asarray(misfit.transform(jnp.asarray(y), DT)).ravel()
+    return np.stack([np.asarray(misfit.transform(jnp.asarray(y[:, :, k]), DT)).ravel() for k in range(y.shape[2])],
+                    axis=1)
 
 
-def analyse(a, b, true_loss, x, model, l2):
-    """Numbers of one (misfit, road) case from the stacked damage rows ``a`` and road rows ``b`` (None: known)."""
+def best_fit(r0, b, rho_true):
+    """V of one candidate: (road known, road unknown) from the residual at ρ = 0 and the road Jacobian."""
+    known = 0.5 * float(np.sum((r0 + b @ rho_true) ** 2))
+    g = b.T @ r0
+    unknown = 0.5 * float(r0 @ r0) - 0.5 * float(g @ np.linalg.solve(b.T @ b + np.eye(b.shape[1]), g))
+    return known, unknown
+
+
+def zone_std(a, b, x, l2):
+    """Fisher std of the mean loss over the true zone's elements; ``b`` None: road known."""
     f = a.T @ a
     if b is not None:
         f = f - a.T @ b @ np.linalg.solve(b.T @ b + np.eye(b.shape[1]), b.T @ a)
-    lo, hi, sev = ZONE
+    lo, hi, _ = ZONE
     w = ((x > lo) & (x < hi)).astype(float)
     w /= w.sum()
-    std = float(np.sqrt(w @ np.linalg.solve(f + l2 * np.eye(f.shape[0]), w)))
-    centre, integral = 0.5 * (lo + hi), sev * (hi - lo)
-    boxes = []
-    for width in WIDTHS:
-        alt = 1.0 - np.asarray(vb.zone_factors(model, centre - width / 2, centre + width / 2, integral / width))
-        d = alt - true_loss
-        boxes.append((width, integral / width, 0.5 * float(d @ f @ d)))
-    one = np.ones_like(true_loss)
-    level = float(one @ f @ true_loss / (one @ f @ one))
-    d = level * one - true_loss
-    return std, boxes, (level, 0.5 * float(d @ f @ d))
+    return float(np.sqrt(w @ np.linalg.solve(f + l2 * np.eye(f.shape[0]), w)))
 
 
 def main(argv=None):
@@ -102,6 +105,7 @@ def main(argv=None):
     parser.add_argument("--speeds", type=float, nargs="+", default=list(bench.SPEEDS), help="pass speeds (m/s)")
     parser.add_argument("--out", type=Path, default=None, help="folder for identifiability.md")
     args = parser.parse_args(argv)
+    t0 = time.perf_counter()
 
     fine = vb.Beam.uniform(n_elements=100, **bench.BEAM)
     model = vb.Beam.uniform(n_elements=50, **bench.BEAM)
@@ -116,26 +120,59 @@ def main(argv=None):
 
     road_estimate = inverse.RoadEstimate(road_class="A")
     stations = road_estimate.stations(model.length, float(np.max(np.asarray(vehicle.offsets()))))
-    rho = jnp.asarray(road_estimate.whiten(np.interp(stations, np.asarray(road.x), np.asarray(road.elevation))))
-    factors = jnp.asarray(vb.zone_factors(model, *ZONE))
-    true_loss = 1.0 - np.asarray(factors)
-    x = (np.arange(model.n_elements) + 0.5) * model.length / model.n_elements
-    jac = jacobians(model, vehicle, args.speeds, factors, road_estimate, stations, rho)
-    l2 = DEFAULT_REGULARISATION.l2
+    rho_true = road_estimate.whiten(np.interp(stations, np.asarray(road.x), np.asarray(road.elevation)))
+    f_true = np.asarray(vb.zone_factors(model, *ZONE))
+    x = model.element_centres if hasattr(model, "element_centres") else \
+        (np.arange(model.n_elements) + 0.5) * model.length / model.n_elements
 
-    head = " | ".join(f"{w:g} m at {100 * ZONE[2] * (ZONE[1] - ZONE[0]) / w:.1f} %" for w in WIDTHS)
-    lines = [f"Speeds {', '.join(f'{s:g}' for s in args.speeds)} m/s; true zone {ZONE[0]:g}–{ZONE[1]:g} m at "
-             f"{100 * ZONE[2]:g} %. ½Δχ² of alternatives (same integrated loss, same centre):", "",
+    passes = simulator(model, vehicle, args.speeds, road_estimate, stations)
+    zero = jnp.zeros(stations.size)
+    # Exactly linear in the road: the response at ρ = 0 and the road Jacobian describe every road.
+    linear_in_road = jax.jit(lambda f: (passes(f, zero), jax.jacfwd(passes, argnums=1)(f, zero)))
+    damage_jacobian = jax.jit(jax.jacfwd(passes, argnums=0))
+    a_true, jr_true = linear_in_road(jnp.asarray(f_true))
+    data = [np.asarray(a) + np.einsum("tdk,k->td", np.asarray(j), rho_true) for a, j in zip(a_true, jr_true)]
+    jd_true = damage_jacobian(jnp.asarray(f_true), jnp.asarray(rho_true))
+    direct = jax.jit(passes)(jnp.asarray(f_true), jnp.asarray(rho_true))
+    linearity = max(float(np.max(np.abs(np.asarray(a) - d)) / np.max(np.abs(d))) for a, d in zip(direct, data))
+
+    lo, hi, sev = ZONE
+    centre, integral = 0.5 * (lo + hi), sev * (hi - lo)
+    candidates = {"truth": f_true}
+    for width in WIDTHS:
+        candidates[f"{width:g} m"] = np.asarray(vb.zone_factors(model, centre - width / 2, centre + width / 2,
+                                                                integral / width))
+    for level in UNIFORM:
+        candidates[f"uniform {100 * level:g} %"] = np.full(model.n_elements, 1.0 - level)
+    responses = {name: linear_in_road(jnp.asarray(f)) for name, f in candidates.items()}
+
+    misfits = (("0–8 Hz", inverse.Misfit("frequency", (0.0, 8.0))), ("time (all)", inverse.Misfit("time")))
+    head = " | ".join(f"{w:g} m at {100 * integral / w:.1f} %" for w in WIDTHS)
+    lines = [f"Speeds {', '.join(f'{s:g}' for s in args.speeds)} m/s; true zone {lo:g}–{hi:g} m at {100 * sev:g} %. "
+             "ΔV (½χ² by which noise-free data prefer the truth) of zones with the same integrated loss and "
+             "centre, and of the best uniform loss (6–14 %); Fisher std of the zone's mean loss (L2 prior 25):", "",
              f"| misfit | road | data | std of zone-mean loss | {head} | best uniform loss |",
              "|---|---|---|---|" + "---|" * len(WIDTHS) + "---|"]
-    for label, misfit in (("0–8 Hz", inverse.Misfit("frequency", (0.0, 8.0))), ("time (all)", inverse.Misfit("time"))):
-        a = np.concatenate([weighted_rows(jd, s, channels, misfit) for (jd, _), s in zip(jac, sigmas)])
-        b = np.concatenate([weighted_rows(jr, s, channels, misfit) for (_, jr), s in zip(jac, sigmas)])
-        for known in (True, False):
-            std, boxes, (level, uni) = analyse(a, None if known else b, true_loss, x, model, l2)
-            cells = " | ".join(f"{d:.2f}" for _, _, d in boxes)
+    l2 = DEFAULT_REGULARISATION.l2
+    for label, misfit in misfits:
+        def rows(arrays):
+            return np.concatenate([weighted(np.asarray(a), s, channels, misfit) for a, s in zip(arrays, sigmas)])
+
+        values = {}
+        for name, (a0, jr) in responses.items():
+            r0 = rows([np.asarray(a) - d for a, d in zip(a0, data)])
+            values[name] = best_fit(r0, rows(jr), rho_true)
+        a = rows(jd_true)
+        b = rows(jr_true)
+        for k, known in enumerate((True, False)):
+            std = zone_std(a, None if known else b, x, l2)
+            dv = {n: v[k] - values["truth"][k] for n, v in values.items()}
+            cells = " | ".join(f"{dv[f'{w:g} m']:.2f}" for w in WIDTHS)
+            uni = min((n for n in dv if n.startswith("uniform")), key=dv.get)
             lines.append(f"| {label} | {'known' if known else 'unknown'} | {a.shape[0]} | {100 * std:.1f} points | "
-                         f"{cells} | {100 * level:.1f} %: {uni:.2f} |")
+                         f"{cells} | {uni.split()[1]} %: {dv[uni]:.2f} |")
+    lines.append(f"\nLinearity in the road: the true road's response from a(f, 0) + J_r ρ differs from its direct "
+                 f"simulation by {linearity:.1e} of the peak. {time.perf_counter() - t0:.0f} s.")
     text = "\n".join(lines)
     print(text)
     if args.out is not None:

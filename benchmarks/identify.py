@@ -19,7 +19,10 @@ the time domain on the smooth road and over 0–8 Hz under a rough road
 A zone is *located* when its ends lie within ±1 m of the true ends; its
 severity is reported both as the run's peak loss and as the mean loss over
 the true zone's elements. Run: ``python benchmarks/identify.py --out DIR``
-(writes ``identify.md`` and one figure per case).
+(writes ``identify.md`` and one figure per case). ``--speeds`` changes the
+passes; ``--posterior N`` also draws N samples per chain from each case's
+posterior (:func:`inverse.sample_posterior`) and reports their 90 %
+intervals' coverage and the zone's mean loss (mean and 90 % interval).
 """
 
 from __future__ import annotations
@@ -82,7 +85,7 @@ def score(result, model, zone):
 
 
 def run_case(name, fine, model, vehicle, zone, road, *, road_estimate=False, vehicle_off=None, key, outdir,
-             options=None, speeds=SPEEDS):
+             options=None, speeds=SPEEDS, posterior=0):
     truth = None if zone is None else vb.zone_factors(fine, *zone)
     data = measurements(fine, vehicle, truth, road, key, speeds)
     kwargs = dict(options or {})
@@ -97,8 +100,19 @@ def run_case(name, fine, model, vehicle, zone, road, *, road_estimate=False, veh
         est = result.vehicle_estimates[0]
         out["vehicle_rel_error_nominal"] = max(abs(f - 1.0) / f for f in vehicle_off.values())
         out["vehicle_rel_error_estimated"] = max(abs(est[k][0] / VEHICLE[k] - 1.0) for k in ESTIMATED)
+    true_f = np.ones(model.n_elements) if zone is None else np.asarray(vb.zone_factors(model, *zone))
+    if posterior:
+        t0 = time.perf_counter()
+        draws = inverse.sample_posterior(result, n_samples=posterior, n_warmup=posterior // 2, key=key,
+                                         progress=False)
+        post = {"time_s": time.perf_counter() - t0, "coverage": float(np.mean(draws.covers(true_f))),
+                "max_rhat": float(np.max(draws.rhat)), "divergences": draws.divergences.tolist(),
+                "mean_steps": draws.mean_steps.tolist(), "step_size": draws.step_size.tolist()}
+        if zone is not None:
+            m = draws.mean_loss(zone[0], zone[1])
+            post["zone_mean_loss"] = [float(np.mean(m)), *np.quantile(m, [0.05, 0.95]).tolist()]
+        out["posterior"] = post
     if outdir is not None:
-        true_f = np.ones(model.n_elements) if zone is None else np.asarray(vb.zone_factors(model, *zone))
         fig = inverse.plot_identification(result, true_f, title=name)
         fig.savefig(outdir / f"identify_{name}.png", dpi=90)
     print(name, json.dumps(out, default=float), flush=True)
@@ -116,6 +130,9 @@ def main(argv=None):
                              "damps numerically more than the 0.5 ms data); 0 0 for the time domain")
     parser.add_argument("--speeds", type=float, nargs="+", default=list(SPEEDS),
                         help="pass speeds (m/s), one pass each (default 8 10 12)")
+    parser.add_argument("--posterior", type=int, default=0, metavar="N",
+                        help="also draw N samples per chain (2 chains, N/2 warm-up steps) from each case's posterior "
+                             "with inverse.sample_posterior (needs blackjax)")
     parser.add_argument("--n-modes", type=int, default=24, help="bridge modes of the identification model (0: all)")
     args = parser.parse_args(argv)
     if args.out is not None:
@@ -148,7 +165,7 @@ def main(argv=None):
         if spec["road"] is not None and args.road_band[1] > 0:
             extra = {"misfit": "frequency", "band": tuple(args.road_band)}
         results[name] = run_case(name, fine, model, vehicle, key=jax.random.PRNGKey(100 + i), outdir=args.out,
-                                 options={**options, **extra}, speeds=tuple(args.speeds), **spec)
+                                 options={**options, **extra}, speeds=tuple(args.speeds), posterior=args.posterior, **spec)
     covers = []
     if args.coverage_cases and (not args.only or "coverage" in args.only):
         for j in range(args.coverage_cases):

@@ -22,12 +22,19 @@ the Laplace intervals (re-estimated from the residuals where they were not
 given), and the priors those of the final fit (the refit's sparsity
 weights).
 
-The chains run in the whitened variables ``ξ`` of the Laplace posterior,
-``x = x̂ + L ξ`` with ``L Lᵀ`` its covariance (the damage block taken in
-``z`` as in ``u``: the softplus has unit slope where the losses are), so
-that the target is close to a standard normal where the approximation holds
-and NUTS needs only a step size: tuned by dual averaging during the warm-up
-(target acceptance 0.8), one chain after another, each from the optimum.
+The chains sample the damage weights through a softplus of their own,
+``u = t·softplus(y/t)``, with ``t`` each weight's Laplace standard deviation
+(the density is the same; only the coordinates change): with the
+optimiser's sharp softplus (``s`` = 0.01) the density of an undamaged
+element, whose posterior piles up at ``u = 0``, falls off like ``e^(z/s)``
+below zero, a wall far steeper than the posterior's width that forces tiny
+steps; with ``t`` it falls off on the posterior's own scale. They run in
+the whitened variables ``ξ`` of the Laplace posterior, ``x = x̂ + L ξ`` with
+``L Lᵀ`` its covariance (the damage block taken in ``y`` as in ``u``: the
+softplus has unit slope where the losses are), so that the target is close
+to a standard normal where the approximation holds and NUTS needs only a
+step size: tuned by dual averaging during the warm-up (target acceptance
+0.8), one chain after another, each from the optimum.
 """
 
 from __future__ import annotations
@@ -44,42 +51,64 @@ from tqdm.auto import tqdm
 from vbijax._compile import jit
 from vbijax._io import ElementGrid
 
-from ._loss import objective
-from ._optimise import Whitened, flatten, layout
+from ._loss import objective_natural
+from ._optimise import flatten, layout, unflatten
 
 #: Steps per compiled block (the progress bar advances by blocks).
 BLOCK = 25
 
 
-def _log_jacobian(problem, z):
-    """Σ_k log |dw_k/dz_k| of the free damage variables ``z`` (module docstring)."""
-    s = problem.basis.sharpness
-    c = 1.0 - problem.basis.lower
-    u = problem.basis.weights(z)
-    a = u / c
-    # log sech²(a) = 2·(log 2 − a − log(1 + e^(−2a))), a ≥ 0
-    log_sech2 = 2.0 * (math.log(2.0) - a - jnp.log1p(jnp.exp(-2.0 * a)))
-    return jnp.sum(jax.nn.log_sigmoid(z / s) + log_sech2)
+def _weights(y, t):
+    """Damage weights ``u = t·softplus(y/t)`` (≥ 0) of the sampling variables ``y``, softplus scale ``t``."""
+    return t * jax.nn.softplus(y / t)
+
+
+def _log_posterior(problem, variables: dict, t):
+    """Log posterior at ``variables`` (damage as ``y`` of scale ``t``; road and vehicle whitened)."""
+    y = variables["damage"]
+    u = _weights(y, t)
+    a = u / (1.0 - problem.basis.lower)
+    # log |dw/dy| with w = c·tanh(u/c): log σ(y/t) + log sech²(u/c), log sech²(a) = 2(log 2 − a − log(1 + e^(−2a)))
+    log_jac = jnp.sum(jax.nn.log_sigmoid(y / t) + 2.0 * (math.log(2.0) - a - jnp.log1p(jnp.exp(-2.0 * a))))
+    return -objective_natural(problem, {**variables, "damage": u}) + log_jac
 
 
 def log_density(problem, params: dict):
-    """Unnormalised log posterior at the free variables ``params`` (module docstring)."""
-    return -objective(problem, params) + _log_jacobian(problem, params["damage"])
+    """Unnormalised log posterior at the optimiser's free variables ``params`` (module docstring)."""
+    return _log_posterior(problem, params, problem.basis.sharpness)
 
 
-def _whitened_log_density(w: Whitened, xi):
-    return log_density(w.problem, w.params(xi))
+@partial(jax.tree_util.register_dataclass, data_fields=["problem", "origin", "transform", "scale"],
+         meta_fields=["lay"])
+@dataclasses.dataclass(frozen=True)
+class _Target:
+    """The log posterior in whitened variables ``ξ``: sampling variables ``origin + transform @ ξ``."""
+
+    problem: object
+    origin: object
+    transform: object
+    scale: object
+    lay: tuple
+
+    def variables(self, xi) -> dict:
+        return unflatten(self.origin + self.transform @ xi, self.lay)
+
+    def log_density(self, xi):
+        return _log_posterior(self.problem, self.variables(xi), self.scale)
+
+    def natural(self, xi) -> dict:
+        v = self.variables(xi)
+        return {**v, "damage": _weights(v["damage"], self.scale)}
 
 
-def _nuts(w: Whitened, step_size, max_doublings: int):
+def _nuts(w: _Target, step_size, max_doublings: int):
     import blackjax
 
-    return blackjax.nuts(partial(_whitened_log_density, w), step_size, jnp.ones(w.origin.size),
-                         max_num_doublings=max_doublings)
+    return blackjax.nuts(w.log_density, step_size, jnp.ones(w.origin.size), max_num_doublings=max_doublings)
 
 
 @partial(jit, static_argnames=("max_doublings",))
-def _warmup(w: Whitened, state, da_state, keys, *, max_doublings: int):
+def _warmup(w: _Target, state, da_state, keys, *, max_doublings: int):
     from blackjax.adaptation.step_size import dual_averaging_adaptation
 
     _, update, _ = dual_averaging_adaptation(0.8)
@@ -96,7 +125,7 @@ def _warmup(w: Whitened, state, da_state, keys, *, max_doublings: int):
 
 
 @partial(jit, static_argnames=("max_doublings",))
-def _sample(w: Whitened, state, step_size, keys, *, max_doublings: int):
+def _sample(w: _Target, state, step_size, keys, *, max_doublings: int):
     kernel = _nuts(w, step_size, max_doublings)
 
     def body(state, key):
@@ -107,11 +136,11 @@ def _sample(w: Whitened, state, step_size, keys, *, max_doublings: int):
 
 
 @jit
-def _natural(w: Whitened, xis):
+def _natural(w: _Target, xis):
     """Factors (n, n_elements) and the natural nuisance unknowns of whitened samples ``xis`` (n, P)."""
 
     def one(xi):
-        nat = w.problem.natural_from_free(w.params(xi))
+        nat = w.natural(xi)
         out = {"factors": w.problem.factors(nat)}
         if "road" in nat:
             out["road"] = w.problem.road_estimate.elevation(nat["road"])
@@ -143,8 +172,8 @@ class PosteriorSamples(ElementGrid):
     (n_chains, n_samples, n_road) m, estimated road elevations at the
     identification's stations (``None`` when the road was not estimated);
     ``vehicle`` (n_chains, n_samples, n_vehicles, n_names) estimated vehicle
-    fields in their units (``None``); ``level`` of :attr:`lower`/:attr:`upper`;
-    ``element_length`` m. Diagnostics per chain: ``step_size``,
+    fields in their units (``None``); ``level`` of :meth:`interval`;
+    ``element_length`` m; ``lower_bound`` f_min of the parametrisation. Diagnostics per chain: ``step_size``,
     ``acceptance`` (mean acceptance probability), ``divergences`` (count after
     the warm-up), ``mean_steps`` (leapfrog steps per draw).
     """
@@ -155,6 +184,7 @@ class PosteriorSamples(ElementGrid):
     vehicle: np.ndarray | None
     level: float
     element_length: float
+    lower_bound: float
     step_size: np.ndarray
     acceptance: np.ndarray
     divergences: np.ndarray
@@ -169,14 +199,36 @@ class PosteriorSamples(ElementGrid):
     def std(self) -> np.ndarray:
         return self.flat.std(axis=0)
 
+    def interval(self):
+        """(lower, upper), each (n_elements,): the highest-density interval of ``level`` per element.
+
+        The shortest interval holding ``level`` of the draws. Where fewer
+        than a quarter of the draws it leaves out lie above it (below it),
+        it is extended to the bound 1 (f_min): the density is highest at the
+        bound, as for an undamaged element whose posterior piles up at zero
+        loss, where a central interval would exclude the healthy state
+        itself (and the shortest window of the draws ends short of the bound
+        by sampling noise, the density being flat there).
+        """
+        x = np.sort(self.flat, axis=0)
+        n = x.shape[0]
+        k = min(max(int(math.ceil(self.level * n)), 1), n)
+        width = x[k - 1:] - x[: n - k + 1]
+        i = np.argmin(width, axis=0)
+        cols = np.arange(x.shape[1])
+        lo, hi = x[i, cols], x[i + k - 1, cols]
+        few = 0.25 * (n - k)
+        return np.where(i < few, self.lower_bound, lo), np.where(n - (i + k) < few, 1.0, hi)
+
     @property
     def lower(self) -> np.ndarray:
-        """(n_elements,) lower end of the central interval of ``level`` (quantile)."""
-        return np.quantile(self.flat, 0.5 - 0.5 * self.level, axis=0)
+        """(n_elements,) lower end of :meth:`interval`."""
+        return self.interval()[0]
 
     @property
     def upper(self) -> np.ndarray:
-        return np.quantile(self.flat, 0.5 + 0.5 * self.level, axis=0)
+        """(n_elements,) upper end of :meth:`interval`."""
+        return self.interval()[1]
 
     @property
     def rhat(self) -> np.ndarray:
@@ -209,7 +261,7 @@ def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_cha
     draws, one after another, from the ``jax.random`` ``key`` (default
     ``PRNGKey(0)``). ``max_tree_depth``: at most 2^depth leapfrog steps
     (each a gradient of the whole multi-pass simulation) per draw.
-    ``level``: of the quantile interval (default the result's).
+    ``level``: of the highest-density intervals (default the result's).
 
     Cost: about ``mean_steps`` gradients per draw; near a Gaussian posterior,
     3–7 after the Laplace whitening.
@@ -238,13 +290,17 @@ def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_cha
 
     problem = dataclasses.replace(result.problem, sigmas=tuple(jnp.asarray(s) for s in result.noise))
     nat = {k: jnp.asarray(v) for k, v in result.params.items()}
-    free = problem.free_from_natural(nat)
-    # Healthy elements sit where the softplus is flat (z → −∞); start where the density lives.
-    free["damage"] = jnp.maximum(free["damage"], -2.0 * problem.basis.sharpness)
     cov = np.asarray(result.posterior.covariance)
+    sd = result.posterior.slices["damage"]
+    t = jnp.asarray(np.clip(np.sqrt(np.clip(np.diag(cov)[sd], 0.0, None)), 1e-3, 0.5))
+    v = nat["damage"] / t
+    # Inverse softplus, stable for large v; an undamaged weight (u → 0, y → −∞) starts at −2t,
+    # inside the posterior's bulk.
+    y = t * (v + jnp.log(-jnp.expm1(-v)))
+    start = {**nat, "damage": jnp.maximum(jnp.nan_to_num(y, nan=-jnp.inf), -2.0 * t)}
     chol = np.linalg.cholesky(0.5 * (cov + cov.T) + 1e-12 * np.trace(cov) / cov.shape[0] * np.eye(cov.shape[0]))
-    lay = layout(free)
-    w = Whitened(problem, flatten(free), jnp.asarray(chol), None, lay)
+    lay = layout(start)
+    w = _Target(problem, flatten(start), jnp.asarray(chol), t, lay)
 
     init_da, _, final_da = dual_averaging_adaptation(0.8)
     blocks_w = [BLOCK] * (n_warmup // BLOCK) + ([n_warmup % BLOCK] if n_warmup % BLOCK else [])
@@ -285,6 +341,7 @@ def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_cha
     return PosteriorSamples(
         samples=factors, stiffness_factors=factors.reshape(-1, factors.shape[-1]).mean(axis=0), road=road,
         vehicle=vehicle, level=float(level), element_length=float(result.element_length),
+        lower_bound=float(problem.basis.lower),
         step_size=np.asarray(out["eps"]), acceptance=np.asarray(out["acc"]), divergences=np.asarray(out["div"]),
         mean_steps=np.asarray(out["steps"]),
     )

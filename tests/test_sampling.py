@@ -48,6 +48,10 @@ def test_flat_likelihood_gives_back_the_prior(setup):
     assert abs(loss.mean() - mean) < 0.025
     assert abs(loss.std() - std) < 0.02
     assert np.all(loss >= 0) and np.all(loss < 0.95)
+    # The 90 % highest-density interval of a half-normal loss is [0, 1.645σ]: it reaches the
+    # healthy bound, which a central interval of the draws would exclude.
+    assert np.all(post.upper == 1.0) and np.all(post.covers(np.ones(4)))
+    np.testing.assert_allclose(post.lower, 1.0 - 1.645 * sigma, atol=0.04)
     assert np.all(post.divergences == 0) and np.all(post.rhat < 1.1)
     assert post.samples.shape == (2, 300, 4) and post.road is None and post.vehicle is None
 
@@ -87,3 +91,23 @@ def test_sample_posterior_bad_input(setup):
         inverse.sample_posterior(with_unc, max_tree_depth=20)
     with pytest.raises(ValueError, match="level: must lie in"):
         inverse.sample_posterior(with_unc, level=1.5)
+
+
+def test_highest_density_interval_of_known_draws():
+    rng = np.random.default_rng(0)
+    n = 20000
+    gauss = 0.7 + 0.05 * rng.standard_normal(n)
+    healthy = 1.0 - np.abs(0.03 * rng.standard_normal(n))  # a loss piled up at zero
+    draws = np.stack([gauss, healthy], axis=-1).reshape(2, n // 2, 2)
+    one = np.ones(2)
+    post = inverse.PosteriorSamples(samples=draws, stiffness_factors=draws.reshape(-1, 2).mean(0), road=None,
+                                    vehicle=None, level=0.9, element_length=1.0, lower_bound=0.05,
+                                    step_size=one, acceptance=one, divergences=one, mean_steps=one)
+    lower, upper = post.interval()
+    # Symmetric: the central interval, 0.7 ± 1.645σ (sampling error of a quantile ~0.001).
+    np.testing.assert_allclose([lower[0], upper[0]], [0.7 - 1.645 * 0.05, 0.7 + 1.645 * 0.05], atol=0.004)
+    # Half-normal at the bound: [1 − 1.645σ, 1].
+    assert upper[1] == 1.0
+    np.testing.assert_allclose(lower[1], 1.0 - 1.645 * 0.03, atol=0.002)
+    assert post.covers(np.array([0.7, 1.0])).all() and not post.covers(np.array([0.55, 0.9])).any()
+    np.testing.assert_array_less(np.abs(post.rhat - 1.0), 0.01)  # independent draws
