@@ -7,6 +7,9 @@ data the posterior is close to Gaussian and must agree with the Laplace
 approximation. Both runs share one compiled sampler (same shapes).
 """
 
+import math
+from statistics import NormalDist
+
 import numpy as np
 import pytest
 
@@ -28,30 +31,38 @@ def setup():
     return beam, vehicle
 
 
-def _identify(beam, vehicle, record):
-    return inverse.identify(beam, vehicle, [record], regularisation=inverse.Regularisation(l2=L2), n_modes=4,
+def _identify(beam, vehicle, record, l1=0.0):
+    return inverse.identify(beam, vehicle, [record], regularisation=inverse.Regularisation(l2=L2, l1=l1), n_modes=4,
                             n_starts=1, refit=False, progress=False)
 
 
 def test_flat_likelihood_gives_back_the_prior(setup):
     beam, vehicle = setup
     m = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, noise=0.0)
-    # Noise so large that the data carry no information: the posterior is the prior,
-    # each loss half-normal with σ = 1/√l2 (truncated at 0.95 = 4.75σ: negligible).
+    # Noise so large that the data carry no information: the posterior is the prior. With the
+    # L2 weight l2 and the sparsity weight l1 each loss ℓ ≥ 0 has the density
+    # ∝ exp(−½·l2·ℓ² − l1·ℓ): a normal N(μ = −l1/l2, σ² = 1/l2) truncated to ℓ ≥ 0
+    # (the bound 0.95 lies 6σ further: negligible).
     flat = inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration, m.channels, noise=np.array([1e6, 1e6]))
-    post = inverse.sample_posterior(_identify(beam, vehicle, flat), n_samples=300, n_warmup=100, progress=False)
+    l1 = 2.5
+    post = inverse.sample_posterior(_identify(beam, vehicle, flat, l1=l1), n_samples=300, n_warmup=100,
+                                    progress=False)
     loss = 1.0 - post.flat
-    sigma = 1.0 / np.sqrt(L2)
-    mean, std = sigma * np.sqrt(2 / np.pi), sigma * np.sqrt(1 - 2 / np.pi)
+    sigma, mu = 1.0 / np.sqrt(L2), -l1 / L2
+    a = -mu / sigma
+    phi, tail = np.exp(-0.5 * a * a) / np.sqrt(2 * np.pi), 0.5 * math.erfc(a / np.sqrt(2))
+    lam = phi / tail
+    mean, std = mu + sigma * lam, sigma * np.sqrt(1 + a * lam - lam * lam)
     # Pooled over 4 independent elements, 2 chains × 300 draws: standard errors ≈ 0.004 (mean)
     # and 0.003 (std) for independent draws; the tolerance allows an effective size down to ~1/8.
     assert abs(loss.mean() - mean) < 0.025
     assert abs(loss.std() - std) < 0.02
     assert np.all(loss >= 0) and np.all(loss < 0.95)
-    # The 90 % highest-density interval of a half-normal loss is [0, 1.645σ]: it reaches the
-    # healthy bound, which a central interval of the draws would exclude.
+    # The 90 % highest-density interval of a loss whose density falls from ℓ = 0 is [0, q₀.₉]:
+    # it reaches the healthy bound, which a central interval of the draws would exclude.
+    q90 = mu + sigma * NormalDist().inv_cdf(1 - 0.1 * tail)
     assert np.all(post.upper == 1.0) and np.all(post.covers(np.ones(4)))
-    np.testing.assert_allclose(post.lower, 1.0 - 1.645 * sigma, atol=0.04)
+    np.testing.assert_allclose(post.lower, 1.0 - q90, atol=0.04)
     assert np.all(post.divergences == 0) and np.all(post.rhat < 1.1)
     assert post.samples.shape == (2, 300, 4) and post.road is None and post.vehicle is None
 
@@ -61,7 +72,7 @@ def test_informative_data_agree_with_the_laplace_approximation(setup):
     factors = np.array([1.0, 0.7, 1.0, 1.0])
     record = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, factors=factors, noise=0.05,
                                            key=__import__("jax").random.PRNGKey(3), known_noise=True)
-    result = _identify(beam, vehicle, record)
+    result = _identify(beam, vehicle, record, l1=2.5)
     post = inverse.sample_posterior(result, n_samples=300, n_warmup=100, progress=False)
     # The damaged element is many standard deviations from the bound: a near-Gaussian
     # posterior, whose mean and spread the Laplace approximation gives to first order.
@@ -91,6 +102,30 @@ def test_sample_posterior_bad_input(setup):
         inverse.sample_posterior(with_unc, max_tree_depth=20)
     with pytest.raises(ValueError, match="level: must lie in"):
         inverse.sample_posterior(with_unc, level=1.5)
+
+
+def test_preconditioner_undoes_the_kinks_of_the_default_prior(setup):
+    from inverse._sampling import _preconditioner
+
+    beam, vehicle = setup
+    m = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, noise=0.0)
+    flat = inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration, m.channels, noise=np.array([1e6, 1e6]))
+    # Default prior (TV 20, sparsity 50), data without information, all losses near zero: the
+    # Laplace covariance is that of the smoothed TV's curvature tv/ε at zero differences and of
+    # the L2 term alone; the preconditioner's, of the priors' own variances 2/tv² and 1/l1².
+    result = inverse.identify(beam, vehicle, [flat], n_modes=4, n_starts=1, max_iter=1, refit=False, progress=False)
+    post = result.posterior
+    sd = post.slices["damage"]
+    nat = {k: np.asarray(v) for k, v in result.params.items()}
+    pre = _preconditioner(result.problem, nat, post.covariance, sd)
+    # Near zero loss, loss ≈ u: the damage block is the inverse of l2·I + l1²·I + (tv²/2)·DᵀD
+    # (D the neighbour differences), the Laplace one that of l2·I + (tv/ε)·DᵀD.
+    D = np.diff(np.eye(4), axis=0)
+    np.testing.assert_allclose(pre[sd, sd], np.linalg.inv((25.0 + 50.0**2) * np.eye(4) + 0.5 * 20.0**2 * D.T @ D),
+                               rtol=0.05)
+    np.testing.assert_allclose(post.covariance[sd, sd], np.linalg.inv(25.0 * np.eye(4) + 20.0 / 1e-3 * D.T @ D),
+                               rtol=0.05)
+    assert np.all(np.linalg.eigvalsh(pre) > 0)
 
 
 def test_highest_density_interval_of_known_draws():
