@@ -23,13 +23,16 @@ def _steps(edges, values):
     return np.repeat(edges, 2)[1:-1], np.repeat(values, 2)
 
 
-def plot_identification(result, true_factors=None, ax=None, title: str = ""):
+def plot_identification(result, true_factors=None, ax=None, title: str = "", posterior=None):
     """Identified stiffness factors per element (step line), the Laplace band and the truth.
 
     ``result``: an :class:`~inverse.Identification`; ``true_factors``
     (n_elements of the result, or any other count over the same span) drawn
-    dashed; ``ax`` an existing axes. The zone threshold is drawn as a dotted
-    line at ``1 − threshold``. Returns the figure.
+    dashed; ``ax`` an existing axes; ``posterior``: optional
+    :class:`~inverse.PosteriorSamples` of the same result, whose mean and
+    highest-density band are drawn beside the Laplace ones. The zone
+    threshold is drawn as a dotted line at ``1 − threshold``. Returns the
+    figure.
     """
     plt = _plt()
     if ax is None:
@@ -42,6 +45,16 @@ def plot_identification(result, true_factors=None, ax=None, title: str = ""):
         _, hi = _steps(edges, result.upper)
         ax.fill_between(xs, lo, hi, color="C0", alpha=0.25, lw=0,
                         label=f"{100 * result.level:.0f} % interval (Laplace)")
+    if posterior is not None:
+        if posterior.n_elements != result.n_elements:
+            raise ValueError(f"posterior: {posterior.n_elements} elements, the result has {result.n_elements}")
+        lo, hi = posterior.interval()
+        xs, lo = _steps(edges, lo)
+        _, hi = _steps(edges, hi)
+        ax.fill_between(xs, lo, hi, color="C1", alpha=0.2, lw=0,
+                        label=f"{100 * posterior.level:.0f} % interval (posterior draws)")
+        _, m = _steps(edges, posterior.stiffness_factors)
+        ax.plot(xs, m, color="C1", lw=1.2, ls="-.", label="posterior mean")
     xs, f = _steps(edges, result.stiffness_factors)
     ax.plot(xs, f, color="C0", lw=1.6, label="identified")
     if true_factors is not None:

@@ -82,6 +82,11 @@ def test_informative_data_agree_with_the_laplace_approximation(setup):
     assert post.covers(factors)[j]
     assert post.lower[j] < result.stiffness_factors[j] < post.upper[j]
     np.testing.assert_allclose(post.mean_loss(5.0, 10.0), 1.0 - post.flat[:, j])
+    ax = inverse.plot_identification(result, factors, posterior=post).axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "posterior mean" in labels and "90 % interval (posterior draws)" in labels
+    band = ax.collections[1].get_paths()[0].vertices[:, 1]  # the posterior band's outline
+    np.testing.assert_allclose([band.min(), band.max()], [post.lower.min(), post.upper.max()])
 
 
 def test_sample_posterior_bad_input(setup):
