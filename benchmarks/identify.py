@@ -101,6 +101,7 @@ def run_case(name, fine, model, vehicle, zone, road, *, road_estimate=False, veh
         out["vehicle_rel_error_nominal"] = max(abs(f - 1.0) / f for f in vehicle_off.values())
         out["vehicle_rel_error_estimated"] = max(abs(est[k][0] / VEHICLE[k] - 1.0) for k in ESTIMATED)
     true_f = np.ones(model.n_elements) if zone is None else np.asarray(vb.zone_factors(model, *zone))
+    draws = None
     if posterior:
         t0 = time.perf_counter()
         draws = inverse.sample_posterior(result, n_samples=posterior, n_warmup=posterior // 2, key=key,
@@ -113,7 +114,7 @@ def run_case(name, fine, model, vehicle, zone, road, *, road_estimate=False, veh
             post["zone_mean_loss"] = [float(np.mean(m)), *np.quantile(m, [0.05, 0.95]).tolist()]
         out["posterior"] = post
     if outdir is not None:
-        fig = inverse.plot_identification(result, true_f, title=name)
+        fig = inverse.plot_identification(result, true_f, title=name, posterior=draws)
         fig.savefig(outdir / f"identify_{name}.png", dpi=90)
     print(name, json.dumps(out, default=float), flush=True)
     return out
@@ -194,6 +195,17 @@ def main(argv=None):
         r = results["vehicle_off"]
         lines.append(f"\nvehicle_off: largest parameter error {100 * r['vehicle_rel_error_nominal']:.1f} % nominal, "
                      f"{100 * r['vehicle_rel_error_estimated']:.1f} % estimated.")
+    for name, r in results.items():
+        p = r.get("posterior") if isinstance(r, dict) else None
+        if p:
+            zone_text = ""
+            if "zone_mean_loss" in p:
+                m, lo, hi = (100 * v for v in p["zone_mean_loss"])
+                zone_text = f"mean loss over the true zone {m:.1f} % (90 %: {lo:.1f}–{hi:.1f} %), "
+            lines.append(f"\n{name}, posterior draws: {zone_text}{100 * p['coverage']:.0f} % of the elements' true "
+                         f"factors inside their 90 % intervals, max split-R̂ {p['max_rhat']:.3f}, divergences "
+                         f"{sum(p['divergences'])}, {np.mean(p['mean_steps']):.0f} leapfrog steps per draw, "
+                         f"{p['time_s']:.0f} s.")
     if covers:
         lines.append(f"\n90 % interval coverage over {len(covers)} random zones: {100 * np.mean(covers):.1f} % of "
                      f"elements (per case {min(covers) * 100:.0f}–{max(covers) * 100:.0f} %).")

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the README gallery (docs/gallery/*.png) from the command line tools.
-# Run from the repository root: bash docs/gallery/make.sh   (a few minutes on 2 cores)
+# Run from the repository root: bash docs/gallery/make.sh   (about 15 minutes on 2 cores)
 set -euo pipefail
 out=docs/gallery
 work=$(mktemp -d)
@@ -13,5 +13,7 @@ for kind in histories spectra contact road; do
 done
 vbijax sweep examples/sweep_quarter_car.toml -o "$work/qc/"
 vbijax plot "$work/qc/" -o "$out/sweep_quarter_car.png" --dpi 80
-python benchmarks/identify.py --only damaged road_unknown --coverage-cases 0 --out "$work/identify"
+python benchmarks/identify.py --only damaged --coverage-cases 0 --out "$work/identify"
+# The case not reached, with its posterior drawn by NUTS beside the Laplace band (~10 min).
+python benchmarks/identify.py --only road_unknown --coverage-cases 0 --posterior 300 --out "$work/identify"
 cp "$work/identify/identify_damaged.png" "$work/identify/identify_road_unknown.png" "$out/"
