@@ -148,14 +148,14 @@ def main(argv=None):
 
     misfits = (("0–8 Hz", inverse.Misfit("frequency", (0.0, 8.0))), ("time (all)", inverse.Misfit("time")))
     head = " | ".join(f"{w:g} m at {100 * integral / w:.1f} %" for w in WIDTHS)
-    lines = [f"Speeds {', '.join(f'{s:g}' for s in args.speeds)} m/s; true zone {lo:g}–{hi:g} m at {100 * sev:g} %. "
-             "ΔV (½χ² by which noise-free data prefer the truth) of zones with the same integrated loss and "
-             "centre, and of the best uniform loss (6–14 %); Fisher std of the zone's mean loss (L2 prior 25):", "",
+    lines = [(f"Speeds {', '.join(f'{s:g}' for s in args.speeds)} m/s; true zone {lo:g}–{hi:g} m at {100 * sev:g} %. "
+              "ΔV (½χ² by which noise-free data prefer the truth) of zones with the same integrated loss and "
+              "centre, and of the best uniform loss (6–14 %); Fisher std of the zone's mean loss (L2 prior 25):"), "",
              f"| misfit | road | data | std of zone-mean loss | {head} | best uniform loss |",
              "|---|---|---|---|" + "---|" * len(WIDTHS) + "---|"]
     l2 = DEFAULT_REGULARISATION.l2
     for label, misfit in misfits:
-        def rows(arrays):
+        def rows(arrays, misfit=misfit):
             return np.concatenate([weighted(np.asarray(a), s, channels, misfit) for a, s in zip(arrays, sigmas)])
 
         values = {}

@@ -56,7 +56,7 @@ from vbijax._compile import jit
 from vbijax._io import ElementGrid
 
 from ._loss import objective_natural
-from ._optimise import flatten, layout, unflatten
+from ._optimise import Whitened, flatten, layout
 
 #: Steps per compiled block (the progress bar advances by blocks).
 BLOCK = 25
@@ -82,37 +82,27 @@ def log_density(problem, params: dict):
     return _log_posterior(problem, params, problem.basis.sharpness)
 
 
-@partial(jax.tree_util.register_dataclass, data_fields=["problem", "origin", "transform", "scale"],
-         meta_fields=["lay"])
-@dataclasses.dataclass(frozen=True)
-class _Target:
-    """The log posterior in whitened variables ``ξ``: sampling variables ``origin + transform @ ξ``."""
-
-    problem: object
-    origin: object
-    transform: object
-    scale: object
-    lay: tuple
-
-    def variables(self, xi) -> dict:
-        return unflatten(self.origin + self.transform @ xi, self.lay)
-
-    def log_density(self, xi):
-        return _log_posterior(self.problem, self.variables(xi), self.scale)
-
-    def natural(self, xi) -> dict:
-        v = self.variables(xi)
-        return {**v, "damage": _weights(v["damage"], self.scale)}
+def _scaled_log_posterior(problem_and_scale, variables: dict):
+    problem, t = problem_and_scale
+    return _log_posterior(problem, variables, t)
 
 
-def _nuts(w: _Target, step_size, max_doublings: int):
+def _natural_of(w: Whitened, xi) -> dict:
+    """Natural unknowns (damage weights ``u``) at whitened ``xi``."""
+    v = w.params(xi)
+    return {**v, "damage": _weights(v["damage"], w.problem[1])}
+
+
+def _nuts(w: Whitened, step_size, max_doublings: int):
+    """NUTS on ``w``: the log posterior at whitened variables (``w.problem`` = (problem, softplus scales))."""
     import blackjax
 
-    return blackjax.nuts(w.log_density, step_size, jnp.ones(w.origin.size), max_num_doublings=max_doublings)
+    return blackjax.nuts(lambda xi: w.fun(w.problem, w.params(xi)), step_size, jnp.ones(w.origin.size),
+                         max_num_doublings=max_doublings)
 
 
 @partial(jit, static_argnames=("max_doublings",))
-def _warmup(w: _Target, state, da_state, keys, *, max_doublings: int):
+def _warmup(w: Whitened, state, da_state, keys, *, max_doublings: int):
     from blackjax.adaptation.step_size import dual_averaging_adaptation
 
     _, update, _ = dual_averaging_adaptation(0.8)
@@ -129,7 +119,7 @@ def _warmup(w: _Target, state, da_state, keys, *, max_doublings: int):
 
 
 @partial(jit, static_argnames=("max_doublings",))
-def _sample(w: _Target, state, step_size, keys, *, max_doublings: int):
+def _sample(w: Whitened, state, step_size, keys, *, max_doublings: int):
     kernel = _nuts(w, step_size, max_doublings)
 
     def body(state, key):
@@ -140,17 +130,18 @@ def _sample(w: _Target, state, step_size, keys, *, max_doublings: int):
 
 
 @jit
-def _natural(w: _Target, xis):
+def _natural(w: Whitened, xis):
     """Factors (n, n_elements) and the natural nuisance unknowns of whitened samples ``xis`` (n, P)."""
+    problem = w.problem[0]
 
     def one(xi):
-        nat = w.natural(xi)
-        out = {"factors": w.problem.factors(nat)}
+        nat = _natural_of(w, xi)
+        out = {"factors": problem.factors(nat)}
         if "road" in nat:
-            out["road"] = w.problem.road_estimate.elevation(nat["road"])
+            out["road"] = problem.road_estimate.elevation(nat["road"])
         if "vehicle" in nat:
-            nom = jnp.asarray(w.problem.vehicle_nominal)
-            out["vehicle"] = nom * jnp.exp(w.problem.vehicle_estimate.prior_std * nat["vehicle"])
+            nom = jnp.asarray(problem.vehicle_nominal)
+            out["vehicle"] = nom * jnp.exp(problem.vehicle_estimate.prior_std * nat["vehicle"])
         return out
 
     return jax.vmap(one)(xis)
@@ -207,8 +198,9 @@ class PosteriorSamples(ElementGrid):
         """(lower, upper), each (n_elements,): the highest-density interval of ``level`` per element.
 
         The shortest interval holding ``level`` of the draws. Where fewer
-        than a quarter of the draws it leaves out lie above it (below it),
-        it is extended to the bound 1 (f_min): the density is highest at the
+        than a quarter of the draws it leaves out lie above it (below it)
+        and the draws come within a tenth of its width of the bound 1
+        (f_min), it is extended to that bound: the density is highest at the
         bound, as for an undamaged element whose posterior piles up at zero
         loss, where a central interval would exclude the healthy state
         itself (and the shortest window of the draws ends short of the bound
@@ -216,13 +208,15 @@ class PosteriorSamples(ElementGrid):
         """
         x = np.sort(self.flat, axis=0)
         n = x.shape[0]
-        k = min(max(int(math.ceil(self.level * n)), 1), n)
+        k = min(max(math.ceil(self.level * n), 1), n)
         width = x[k - 1:] - x[: n - k + 1]
         i = np.argmin(width, axis=0)
         cols = np.arange(x.shape[1])
         lo, hi = x[i, cols], x[i + k - 1, cols]
-        few = 0.25 * (n - k)
-        return np.where(i < few, self.lower_bound, lo), np.where(n - (i + k) < few, 1.0, hi)
+        few, near = 0.25 * (n - k), 0.1 * (hi - lo)
+        to_lower = (i < few) & (x[0] - self.lower_bound < near)
+        to_upper = (n - (i + k) < few) & (1.0 - x[-1] < near)
+        return np.where(to_lower, self.lower_bound, lo), np.where(to_upper, 1.0, hi)
 
     @property
     def lower(self) -> np.ndarray:
@@ -342,7 +336,7 @@ def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_cha
     start = {**nat, "damage": jnp.maximum(jnp.nan_to_num(y, nan=-jnp.inf), -2.0 * t)}
     chol = np.linalg.cholesky(0.5 * (cov + cov.T) + 1e-12 * np.trace(cov) / cov.shape[0] * np.eye(cov.shape[0]))
     lay = layout(start)
-    w = _Target(problem, flatten(start), jnp.asarray(chol), t, lay)
+    w = Whitened((problem, t), flatten(start), jnp.asarray(chol), _scaled_log_posterior, lay)
 
     init_da, _, final_da = dual_averaging_adaptation(0.8)
     blocks_w = [BLOCK] * (n_warmup // BLOCK) + ([n_warmup % BLOCK] if n_warmup % BLOCK else [])

@@ -12,11 +12,10 @@ from statistics import NormalDist
 
 import numpy as np
 import pytest
+from conftest import HC_VEHICLE
 
 import inverse
 import vbijax as vb
-
-from conftest import HC_VEHICLE
 
 pytest.importorskip("blackjax")
 
@@ -138,9 +137,11 @@ def test_highest_density_interval_of_known_draws():
     n = 20000
     gauss = 0.7 + 0.05 * rng.standard_normal(n)
     healthy = 1.0 - np.abs(0.03 * rng.standard_normal(n))  # a loss piled up at zero
-    draws = np.stack([gauss, healthy], axis=-1).reshape(2, n // 2, 2)
+    # Skewed, its long tail towards lower factors but far from the bound f_min = 0.05: no extension.
+    skewed = 0.95 - rng.exponential(0.1, n).clip(max=0.6)
+    draws = np.stack([gauss, healthy, skewed], axis=-1).reshape(2, n // 2, 3)
     one = np.ones(2)
-    post = inverse.PosteriorSamples(samples=draws, stiffness_factors=draws.reshape(-1, 2).mean(0), road=None,
+    post = inverse.PosteriorSamples(samples=draws, stiffness_factors=draws.reshape(-1, 3).mean(0), road=None,
                                     vehicle=None, level=0.9, element_length=1.0, lower_bound=0.05,
                                     step_size=one, acceptance=one, divergences=one, mean_steps=one)
     lower, upper = post.interval()
@@ -149,5 +150,7 @@ def test_highest_density_interval_of_known_draws():
     # Half-normal at the bound: [1 − 1.645σ, 1].
     assert upper[1] == 1.0
     np.testing.assert_allclose(lower[1], 1.0 - 1.645 * 0.03, atol=0.002)
-    assert post.covers(np.array([0.7, 1.0])).all() and not post.covers(np.array([0.55, 0.9])).any()
+    # Exponential loss below 0.95: the interval [0.95 − q₀.₉, 0.95] (the density is highest at its top).
+    np.testing.assert_allclose([lower[2], upper[2]], [0.95 - 0.1 * np.log(10.0), 0.95], atol=0.005)
+    assert post.covers(np.array([0.7, 1.0, 0.9])).all() and not post.covers(np.array([0.55, 0.9, 0.3])).any()
     np.testing.assert_array_less(np.abs(post.rhat - 1.0), 0.01)  # independent draws
