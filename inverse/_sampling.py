@@ -57,6 +57,7 @@ from vbijax._io import ElementGrid
 
 from ._loss import objective_natural
 from ._optimise import Whitened, flatten, layout
+from ._parametrisation import Regularisation
 
 #: Steps per compiled block (the progress bar advances by blocks).
 BLOCK = 25
@@ -168,9 +169,10 @@ class PosteriorSamples(ElementGrid):
     identification's stations (``None`` when the road was not estimated);
     ``vehicle`` (n_chains, n_samples, n_vehicles, n_names) estimated vehicle
     fields in their units (``None``); ``level`` of :meth:`interval`;
-    ``element_length`` m; ``lower_bound`` f_min of the parametrisation. Diagnostics per chain: ``step_size``,
-    ``acceptance`` (mean acceptance probability), ``divergences`` (count after
-    the warm-up), ``mean_steps`` (leapfrog steps per draw).
+    ``element_length`` m; ``lower_bound`` f_min of the parametrisation.
+    Diagnostics per chain: ``step_size``, ``acceptance`` (mean acceptance
+    probability), ``divergences`` (count after the warm-up), ``mean_steps``
+    (leapfrog steps per draw).
     """
 
     samples: np.ndarray
@@ -269,15 +271,16 @@ def _preconditioner(problem, nat: dict, cov, damage: slice):
     f = np.asarray(basis.factors_from_weights(u))
     extra = np.zeros((u.size, u.size))
     if reg.tv:
-        from ._parametrisation import Regularisation
-
         tv = Regularisation(tv=reg.tv, tv_smoothing=reg.tv_smoothing)
         near = np.where(np.abs(np.diff(f)) < 3.0 / reg.tv, 0.5 * reg.tv**2, 0.0)
 
         def gauss_tv(x):
             return 0.5 * jnp.sum(near * jnp.diff(basis.factors_from_weights(x)) ** 2)
 
-        extra += np.asarray(jax.hessian(gauss_tv)(u) - jax.hessian(lambda x: tv.penalty(basis.factors_from_weights(x)))(u))
+        def smoothed_tv(x):
+            return tv.penalty(basis.factors_from_weights(x))
+
+        extra += np.asarray(jax.hessian(gauss_tv)(u) - jax.hessian(smoothed_tv)(u))
     l1 = np.asarray(problem.sparsity if problem.sparsity is not None else reg.sparsity(f.size), float)
     near = np.where((1.0 - f) * l1 < 3.0, l1**2, 0.0)
     if np.any(near > 0):
@@ -299,8 +302,9 @@ def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_cha
     (each a gradient of the whole multi-pass simulation) per draw.
     ``level``: of the highest-density intervals (default the result's).
 
-    Cost: about ``mean_steps`` gradients per draw; near a Gaussian posterior,
-    3–7 after the Laplace whitening.
+    Cost: ``mean_steps`` gradients of all passes per draw: 5–6 on the
+    tests' 4-element bridge, 15–33 on the benchmark's road-unknown case
+    (50 losses and 135 road variables).
     """
     try:
         import blackjax  # noqa: F401
@@ -344,7 +348,7 @@ def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_cha
     out = {"xi": [], "div": [], "acc": [], "steps": [], "eps": []}
     bar = tqdm(total=n_chains * (n_warmup + n_samples), desc="posterior", disable=not progress, leave=False)
     try:
-        for chain, ck in enumerate(jax.random.split(key, n_chains)):
+        for ck in jax.random.split(key, n_chains):
             state = _nuts(w, 0.5, max_tree_depth).init(jnp.zeros(w.origin.size))
             if not np.isfinite(float(state.logdensity)):
                 raise ValueError("result: the log posterior is not finite at the optimum")
@@ -358,7 +362,10 @@ def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_cha
             for n in blocks_s:
                 state, (x, d, a, s) = _sample(w, state, eps, jax.random.split(next(keys), n),
                                               max_doublings=max_tree_depth)
-                xs.append(x), div.append(d), acc.append(a), steps.append(s)
+                xs.append(x)
+                div.append(d)
+                acc.append(a)
+                steps.append(s)
                 bar.update(n)
             out["xi"].append(jnp.concatenate(xs))
             out["div"].append(int(np.sum(np.concatenate([np.asarray(d) for d in div]))))

@@ -154,3 +154,20 @@ def test_highest_density_interval_of_known_draws():
     np.testing.assert_allclose([lower[2], upper[2]], [0.95 - 0.1 * np.log(10.0), 0.95], atol=0.005)
     assert post.covers(np.array([0.7, 1.0, 0.9])).all() and not post.covers(np.array([0.55, 0.9, 0.3])).any()
     np.testing.assert_array_less(np.abs(post.rhat - 1.0), 0.01)  # independent draws
+
+
+def test_draws_of_the_estimated_road_and_vehicle(setup):
+    beam, vehicle = setup
+    road = vb.iso8608(__import__("jax").random.PRNGKey(5), "A", length=beam.length + 14.0, start=-7.0)
+    record = inverse.synthetic_measurement(beam, vehicle, 20.0, 4e-3, road=road, noise=0.05,
+                                           key=__import__("jax").random.PRNGKey(6), known_noise=True)
+    estimate = inverse.RoadEstimate(spacing=1.0)
+    result = inverse.identify(beam, vehicle, [record], estimate, vehicle_estimate=("body_mass",), n_modes=4,
+                              n_starts=1, max_iter=3, refit=False, progress=False)
+    post = inverse.sample_posterior(result, n_samples=6, n_warmup=0, max_tree_depth=3, progress=False)
+    n_road = result.road.x.size
+    assert post.road.shape == (2, 6, n_road) and post.vehicle.shape == (2, 6, 1, 1)
+    # Draws in physical units: elevations (m) of a class A road, a body mass near its nominal value.
+    assert np.all(np.abs(post.road) < 0.05)
+    mass = post.vehicle[..., 0, 0] / HC_VEHICLE["body_mass"]
+    assert np.all((mass > 0.5) & (mass < 2.0))
