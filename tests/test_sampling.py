@@ -1,15 +1,18 @@
 """inverse.sample_posterior: NUTS draws from the identification posterior (blackjax).
 
-Two closed-form checks on a 4-element bridge and one pass: with a flat
-likelihood the draws must reproduce the prior (the log-Jacobian of the
-free → loss map is what makes that density proper), and with informative
-data the posterior is close to Gaussian and must agree with the Laplace
-approximation. Both runs share one compiled sampler (same shapes).
+On a 4-element bridge and one pass: with a flat likelihood the draws must
+reproduce the prior in closed form (the log-Jacobian of the free → loss map
+is what makes that density proper); with informative data the posterior is
+close to Gaussian and must agree with the Laplace approximation (both runs
+share one compiled sampler: same shapes); the preconditioner and the
+highest-density intervals against closed forms; draws of an estimated road
+and vehicle; bad input.
 """
 
 import math
 from statistics import NormalDist
 
+import jax
 import numpy as np
 import pytest
 from conftest import HC_VEHICLE
@@ -70,7 +73,7 @@ def test_informative_data_agree_with_the_laplace_approximation(setup):
     beam, vehicle = setup
     factors = np.array([1.0, 0.7, 1.0, 1.0])
     record = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, factors=factors, noise=0.05,
-                                           key=__import__("jax").random.PRNGKey(3), known_noise=True)
+                                           key=jax.random.PRNGKey(3), known_noise=True)
     result = _identify(beam, vehicle, record, l1=2.5)
     post = inverse.sample_posterior(result, n_samples=300, n_warmup=100, progress=False)
     # The damaged element is many standard deviations from the bound: a near-Gaussian
@@ -158,9 +161,9 @@ def test_highest_density_interval_of_known_draws():
 
 def test_draws_of_the_estimated_road_and_vehicle(setup):
     beam, vehicle = setup
-    road = vb.iso8608(__import__("jax").random.PRNGKey(5), "A", length=beam.length + 14.0, start=-7.0)
+    road = vb.iso8608(jax.random.PRNGKey(5), "A", length=beam.length + 14.0, start=-7.0)
     record = inverse.synthetic_measurement(beam, vehicle, 20.0, 4e-3, road=road, noise=0.05,
-                                           key=__import__("jax").random.PRNGKey(6), known_noise=True)
+                                           key=jax.random.PRNGKey(6), known_noise=True)
     estimate = inverse.RoadEstimate(spacing=1.0)
     result = inverse.identify(beam, vehicle, [record], estimate, vehicle_estimate=("body_mass",), n_modes=4,
                               n_starts=1, max_iter=3, refit=False, progress=False)
