@@ -122,8 +122,7 @@ def main(argv=None):
     stations = road_estimate.stations(model.length, float(np.max(np.asarray(vehicle.offsets()))))
     rho_true = road_estimate.whiten(np.interp(stations, np.asarray(road.x), np.asarray(road.elevation)))
     f_true = np.asarray(vb.zone_factors(model, *ZONE))
-    x = model.element_centres if hasattr(model, "element_centres") else \
-        (np.arange(model.n_elements) + 0.5) * model.length / model.n_elements
+    x = (np.arange(model.n_elements) + 0.5) * model.length / model.n_elements  # element centres (m)
 
     passes = simulator(model, vehicle, args.speeds, road_estimate, stations)
     zero = jnp.zeros(stations.size)
