@@ -141,22 +141,22 @@ def _natural(w: Whitened, xis):
         if "road" in nat:
             out["road"] = problem.road_estimate.elevation(nat["road"])
         if "vehicle" in nat:
-            nom = jnp.asarray(problem.vehicle_nominal)
-            out["vehicle"] = nom * jnp.exp(problem.vehicle_estimate.prior_std * nat["vehicle"])
+            out["vehicle"] = problem.vehicle_estimate.values(problem.vehicle_nominal, nat["vehicle"])
         return out
 
     return jax.vmap(one)(xis)
 
 
 def _split_rhat(x):
-    """Split-R̂ (Gelman et al. 2013) of draws ``x`` (n_chains, n_samples, ...) per trailing index."""
+    """Split-R̂ (Gelman et al. 2013) of draws ``x`` (n_chains, n_samples, ...) per trailing index:
+    blackjax's potential scale reduction of the chains' halves (1 where the draws do not vary)."""
+    from blackjax.diagnostics import potential_scale_reduction
+
     n = x.shape[1] // 2
     halves = np.concatenate([x[:, :n], x[:, n:2 * n]], axis=0)
-    within = halves.var(axis=1, ddof=1).mean(axis=0)
-    between = n * halves.mean(axis=1).var(axis=0, ddof=1)
-    var = (n - 1) / n * within + between / n
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(within > 0, np.sqrt(var / within), 1.0)
+        r = np.asarray(potential_scale_reduction(halves, chain_axis=0, sample_axis=1))
+    return np.where(halves.var(axis=1, ddof=1).mean(axis=0) > 0, r, 1.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,7 +240,8 @@ class PosteriorSamples(ElementGrid):
         t = np.asarray(true_factors, float)
         if t.shape != self.stiffness_factors.shape:
             raise ValueError(f"true_factors: must have shape {self.stiffness_factors.shape}, got {t.shape}")
-        return (t >= self.lower) & (t <= self.upper)
+        lower, upper = self.interval()
+        return (t >= lower) & (t <= upper)
 
     def mean_loss(self, start: float, end: float) -> np.ndarray:
         """(n_chains·n_samples,) draws of the mean EI loss over the elements centred in [start, end] m."""

@@ -72,9 +72,13 @@ class VehicleEstimate:
             out.append(float(val))
         return np.asarray(out)
 
+    def values(self, nominal, eta):
+        """The estimated fields ``nominal·exp(prior_std·eta)`` in their units (traceable; any leading axes)."""
+        return jnp.asarray(nominal) * jnp.exp(self.prior_std * eta)
+
     def apply(self, vehicle, nominal, eta):
-        """The vehicle with ``names`` set to ``nominal·exp(prior_std·eta)`` (eta (n_names,), traceable)."""
-        values = jnp.asarray(nominal) * jnp.exp(self.prior_std * eta)
+        """The vehicle with ``names`` set to :meth:`values` (eta (n_names,), traceable)."""
+        values = self.values(nominal, eta)
         return dataclasses.replace(vehicle, **{n: values[j] for j, n in enumerate(self.names)})
 
 
