@@ -52,7 +52,7 @@ from inverse._identify import DEFAULT_REGULARISATION, crossing_time  # noqa: E40
 
 DT = 1e-3
 N_MODES = 24
-ZONE = (10.0, 12.5, 0.3)
+ZONE = bench.ZONE
 WIDTHS = (1.5, 2.0, 3.0, 4.0, 5.0)
 
 
@@ -107,15 +107,10 @@ def main(argv=None):
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
 
-    fine = vb.Beam.uniform(n_elements=100, **bench.BEAM)
-    model = vb.Beam.uniform(n_elements=50, **bench.BEAM)
-    vehicle = vb.HalfCar(**bench.VEHICLE)
-    road = vb.iso8608(jax.random.PRNGKey(2024), "A", length=bench.BEAM["length"] + 14.0, start=-7.0)
-    keys = jax.random.split(jax.random.PRNGKey(103), len(args.speeds))
-    truth_fine = vb.zone_factors(fine, *ZONE)
-    sigmas = [np.asarray(inverse.synthetic_measurement(fine, vehicle, s, 5e-4, factors=truth_fine, road=road,
-                                                       noise=0.05, key=k).resample(DT).noise_level())
-              for s, k in zip(args.speeds, keys)]
+    fine, model, vehicle, road = bench.seed_setup()
+    data_fine = bench.measurements(fine, vehicle, vb.zone_factors(fine, *ZONE), road, bench.case_key("road_unknown"),
+                                   tuple(args.speeds))
+    sigmas = [np.asarray(m.resample(DT).noise_level()) for m in data_fine]
     channels = [vehicle.dof_names.index(c) for c in ("bounce", "pitch")]
 
     road_estimate = inverse.RoadEstimate(road_class="A")

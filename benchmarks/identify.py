@@ -52,6 +52,25 @@ ESTIMATED = ("body_mass", "pitch_inertia", "front_axle_mass", "rear_axle_mass", 
              "rear_suspension_stiffness", "front_tyre_stiffness", "rear_tyre_stiffness")
 
 
+#: The cases, in the order that gives each its noise key (:func:`case_key`).
+CASES = ("damaged", "healthy", "road_known", "road_unknown", "vehicle_off")
+#: The true zone of the damaged cases: start (m), end (m), EI loss.
+ZONE = (10.0, 12.5, 0.3)
+
+
+def case_key(name):
+    """The ``jax.random`` key of a case's measurement noise."""
+    return jax.random.PRNGKey(100 + CASES.index(name))
+
+
+def seed_setup():
+    """The data's beam (100 elements), the identification beam (50), the vehicle and the class A road."""
+    fine = vb.Beam.uniform(n_elements=100, **BEAM)
+    model = vb.Beam.uniform(n_elements=50, **BEAM)
+    road = vb.iso8608(jax.random.PRNGKey(2024), "A", length=BEAM["length"] + 14.0, start=-7.0)
+    return fine, model, vb.HalfCar(**VEHICLE), road
+
+
 def measurements(fine, vehicle, factors, road, key, speeds=SPEEDS):
     keys = jax.random.split(key, len(speeds))
     return [inverse.synthetic_measurement(fine, vehicle, s, 5e-4, factors=factors, road=road, noise=0.05, key=k)
@@ -141,11 +160,8 @@ def main(argv=None):
     import matplotlib
 
     matplotlib.use("Agg")
-    fine = vb.Beam.uniform(n_elements=100, **BEAM)
-    model = vb.Beam.uniform(n_elements=50, **BEAM)
-    vehicle = vb.HalfCar(**VEHICLE)
-    road = vb.iso8608(jax.random.PRNGKey(2024), "A", length=BEAM["length"] + 14.0, start=-7.0)
-    zone = (10.0, 12.5, 0.3)
+    fine, model, vehicle, road = seed_setup()
+    zone = ZONE
     rng = np.random.default_rng(0)
     off = {k: float(f) for k, f in zip(ESTIMATED, rng.choice([-1.0, 1.0], len(ESTIMATED))
                                            * rng.uniform(0.05, 0.10, len(ESTIMATED)) + 1.0)}
@@ -159,13 +175,14 @@ def main(argv=None):
     options = {"n_modes": args.n_modes or None}
     results = {}
     t0 = time.perf_counter()
-    for i, (name, spec) in enumerate(cases.items()):
+    assert tuple(cases) == CASES
+    for name, spec in cases.items():
         if args.only and name not in args.only:
             continue
         extra = {}
         if spec["road"] is not None and args.road_band[1] > 0:
             extra = {"misfit": "frequency", "band": tuple(args.road_band)}
-        results[name] = run_case(name, fine, model, vehicle, key=jax.random.PRNGKey(100 + i), outdir=args.out,
+        results[name] = run_case(name, fine, model, vehicle, key=case_key(name), outdir=args.out,
                                  options={**options, **extra}, speeds=tuple(args.speeds), posterior=args.posterior, **spec)
     covers = []
     if args.coverage_cases and (not args.only or "coverage" in args.only):
