@@ -8,6 +8,8 @@ import pytest
 import vbijax as vb
 from vbijax._simulate import _run
 
+from finite_differences import assert_directional_derivative, unit
+
 SMALL_BEAM = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=12, damping_ratio=0.03)
 
 
@@ -21,27 +23,16 @@ def _loss_factors(beam, veh, factors, contact=None):
     return jnp.sum(res.vehicle_acceleration**2) * 2e-3
 
 
-def _central(f, x, i, h):
-    """Fourth-order central difference (f(-2h) - 8f(-h) + 8f(h) - f(2h))/12h."""
-    e = jnp.zeros_like(x).at[i].set(h)
-    return (f(x - 2 * e) - 8 * f(x - e) + 8 * f(x + e) - f(x + 2 * e)) / (12 * h)
-
-
 @pytest.mark.parametrize("contact", [vb.LinearContact(), vb.SmoothContact()])
 def test_gradient_wrt_stiffness_factors(small_beam, hc_vehicle, contact):
     f0 = vb.zone_factors(small_beam, 8.0, 12.0, 0.2)
     fun = jax.jit(lambda f: _loss_factors(small_beam, hc_vehicle, f, contact))
-    g = jax.grad(fun)(f0)
-    # The loss carries ~1e-11 relative evaluation noise (cancellation in the
-    # accelerations over 1800 steps, eigh round-off): a fourth-order stencil at
-    # h = 4e-3 keeps its truncation (~h^4) and its noise (~1e-11/h) below 1e-6
-    # of the gradient's norm; the largest component is checked at 1e-6 relative.
-    scale = float(jnp.max(jnp.abs(g)))
-    for i in (0, 5, 9):
-        fd = float(_central(fun, f0, i, 4e-3))
-        assert abs(float(g[i]) - fd) <= 1e-6 * scale, (i, float(g[i]), fd)
-    k = int(jnp.argmax(jnp.abs(g)))
-    assert float(g[k]) == pytest.approx(float(_central(fun, f0, k, 4e-3)), rel=1e-6)
+    g = np.asarray(jax.grad(fun)(f0))
+    # Richardson-extrapolated central differences at h = 1e-3 (tests/finite_differences.py: the
+    # bound is its truncation estimate plus 3·ρ·|f|/h for the forward model's round-off floor ρ).
+    scale = float(np.max(np.abs(g)))
+    for i in (0, 5, 9, int(np.argmax(np.abs(g)))):
+        assert_directional_derivative(g[i], fun, f0, unit(f0, i), 1e-3, what=i, scale=scale)
 
 
 def test_gradient_wrt_vehicle_parameters(small_beam, hc_vehicle):
@@ -56,9 +47,9 @@ def test_gradient_wrt_vehicle_parameters(small_beam, hc_vehicle):
     g = jax.jit(jax.grad(fun))(p0)
     f = jax.jit(fun)
     for k in names:
-        h = 1e-5 * float(p0[k])
-        fd = (f({**p0, k: p0[k] + h}) - f({**p0, k: p0[k] - h})) / (2 * h)
-        assert float(g[k]) == pytest.approx(float(fd), rel=1e-6), k
+        x0 = float(p0[k])
+        # One relative step of 1e-3 in each parameter (tests/finite_differences.py).
+        assert_directional_derivative(g[k], lambda x: f({**p0, k: jnp.asarray(x)}), x0, 1.0, 1e-3 * x0, what=k)
 
 
 def test_gradient_wrt_speed(small_beam, hc_vehicle):
@@ -67,8 +58,7 @@ def test_gradient_wrt_speed(small_beam, hc_vehicle):
         return jnp.sum(res.bridge_displacement(10.65) ** 2)
 
     g = jax.grad(fun)(12.0)
-    fd = (fun(12.0 + 1e-4) - fun(12.0 - 1e-4)) / 2e-4
-    assert float(g) == pytest.approx(float(fd), rel=1e-6)
+    assert_directional_derivative(g, jax.jit(fun), 12.0, 1.0, 1e-2)
 
 
 def test_vmap_over_damage_equals_loop(small_beam, hc_vehicle):
@@ -210,7 +200,4 @@ def test_gradient_wrt_flexural_rigidity_through_the_subspace_step(small_beam, hc
         return jnp.sum(res.vehicle_acceleration**2) * 2e-3
 
     fun = jax.jit(loss)
-    g = float(jax.grad(fun)(1.0))
-    # Fourth-order stencil: truncation ~h⁴ = 1e-12, evaluation noise ~1e-11/h = 1e-8 relative.
-    fd = float(_central(lambda x: fun(x[0]), jnp.ones(1), 0, 1e-3))
-    assert g == pytest.approx(fd, rel=1e-6)
+    assert_directional_derivative(jax.grad(fun)(1.0), fun, 1.0, 1.0, 1e-3)

@@ -7,6 +7,8 @@ import pytest
 
 import vbijax as vb
 
+from finite_differences import assert_directional_derivative
+
 
 def test_smooth_contact_equals_linear_when_wheel_never_lifts(hc_beam, hc_vehicle):
     road = vb.iso8608(jax.random.PRNGKey(3), "A", length=40.0, start=-10.0, patch_length=0.25)
@@ -59,6 +61,7 @@ def test_gradient_through_lift_off_is_finite(qc_beam):
 
     g = jax.grad(loss)(2.0e5)
     assert np.isfinite(float(g))
-    h = 1.0e2
-    fd = (loss(2.0e5 + h) - loss(2.0e5 - h)) / (2 * h)
-    assert float(g) == pytest.approx(float(fd), rel=1e-3)
+    # Richardson at a relative step of 5e-4 (tests/finite_differences.py). Through lift-off the loss
+    # is only as smooth as the softplus of width ℓ = 1e-5 m: its truncation bound is 1e-4 of the
+    # derivative, and the check allows it up to 1e-3.
+    assert_directional_derivative(g, jax.jit(loss), 2.0e5, 1.0, 1.0e2, sharpness=1e-3)

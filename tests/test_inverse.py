@@ -12,6 +12,7 @@ from inverse import _optimise
 import vbijax as vb
 
 from conftest import HC_VEHICLE
+from finite_differences import assert_directional_derivative, unit
 
 # A small identification model: short runs, few unknowns, quick to compile.
 SMALL_BEAM = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, damping_ratio=0.03)
@@ -231,10 +232,11 @@ def test_objective_gradient_equals_central_differences(small_beam, vehicle, reco
     z = basis.free(jnp.asarray([0.05, 0.1, 0.2, 0.02]))
     fun = jax.jit(lambda x: inverse.objective(p, {"damage": x}))
     g = np.asarray(jax.grad(lambda x: inverse.objective(p, {"damage": x}))(z))
-    h = 1e-5
-    fd = np.array([(fun(z.at[i].add(h)) - fun(z.at[i].add(-h))) / (2 * h) for i in range(4)])
-    # Central differences: truncation O(h²·f''') and round-off O(ε·f/h) both ≪ 1e-6 relative here.
-    np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-6 * np.max(np.abs(fd)))
+    # Richardson at h = 1e-3 in the free variables; its bound holds the objective's round-off floor
+    # (5e-10 of its value measured here; tests/finite_differences.py), which a plain central
+    # difference at h = 1e-5 amplifies to 1e-5 of the gradient.
+    for i in range(4):
+        assert_directional_derivative(g[i], fun, z, unit(z, i), 1e-3, what=i, scale=float(np.max(np.abs(g))))
 
 
 # --------------------------------------------------------------------------- end to end
