@@ -49,7 +49,7 @@ def test_gradient_wrt_vehicle_parameters(small_beam, hc_vehicle):
     for k in names:
         x0 = float(p0[k])
         # One relative step of 1e-3 in each parameter (tests/finite_differences.py).
-        assert_directional_derivative(g[k], lambda x: f({**p0, k: jnp.asarray(x)}), x0, 1.0, 1e-3 * x0, what=k)
+        assert_directional_derivative(g[k], lambda x, k=k: f({**p0, k: jnp.asarray(x)}), x0, 1.0, 1e-3 * x0, what=k)
 
 
 def test_gradient_wrt_speed(small_beam, hc_vehicle):
