@@ -2,17 +2,17 @@
 
 Drive-by monitoring: vehicles cross the bridge, their accelerations are
 recorded, and the bending stiffness EI along the span is fitted by gradient
-descent through the differentiable simulator :func:`vbijax.simulate`.
+descent through the differentiable simulator ``vbijax.simulate``.
 
-* :class:`Measurement`, :func:`load_csv`, :func:`load_npz` — one crossing's records;
-* :class:`DamageBasis`, :class:`Regularisation` — the damage field and its penalties;
-* :class:`VehicleEstimate`, :class:`RoadEstimate` — unknowns estimated jointly;
-* :class:`Misfit` — time- or frequency-domain comparison, noise-weighted;
-* :class:`Optimizer` — optax L-BFGS (zoom line search) or Adam, multi-start;
-* :func:`identify` → :class:`Identification` (factors, 90 % Laplace interval, zones);
-* :func:`laplace` / :class:`Posterior` — the Gauss–Newton posterior;
-* :func:`sample_posterior` → :class:`PosteriorSamples` — the full posterior by NUTS (blackjax, optional);
-* :func:`plot_identification` — identified vs true field with the band.
+* ``Measurement``, ``load_csv``, ``load_npz`` — one crossing's records;
+* ``DamageBasis``, ``Regularisation`` — the damage field and its penalties;
+* ``VehicleEstimate``, ``RoadEstimate`` — unknowns estimated jointly;
+* ``Misfit`` — time- or frequency-domain comparison, noise-weighted;
+* ``Optimizer`` — optax L-BFGS (zoom line search) or Adam, multi-start;
+* ``identify`` → ``Identification`` (factors, 90 % Laplace interval, zones);
+* ``laplace`` / ``Posterior`` — the Gauss–Newton posterior;
+* ``sample_posterior`` → ``PosteriorSamples`` — the full posterior by NUTS (blackjax, optional);
+* ``plot_identification`` — identified vs true field with the band.
 """
 
 from ._identify import crossing_time, identify

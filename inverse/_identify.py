@@ -4,8 +4,8 @@ Steps: check the inputs eagerly; resample every record to the model step and
 cut it to the window that record and model both cover; weight each channel
 by its noise level; with vehicle or road unknowns, calibrate them first with
 the bridge held healthy; minimise ½χ² + penalties from several starts at once
-(:mod:`inverse._optimise`); take the best start; approximate the posterior
-there (:mod:`inverse._uncertainty`).
+(``inverse._optimise``); take the best start; approximate the posterior
+there (``inverse._uncertainty``).
 """
 
 from __future__ import annotations
@@ -38,11 +38,11 @@ from ._uncertainty import gauss_newton, inverse_sqrt, laplace
 #: seed benchmark equally well (½χ² 99.8 against 101.1, the road re-fitted to each), and without
 #: it the L2 and TV terms prefer the uniform softening; with it the loss gathers at the zone
 #: (8.95–12.78 m, 21 %, in the benchmark; smooth-road and known-road cases unchanged). The refit of
-#: :func:`identify` then lifts the weight on the zone. On the seed half-car with one unknown per
+#: ``identify`` then lifts the weight on the zone. On the seed half-car with one unknown per
 #: element it fits three noisy passes to χ² ≈ 1.05–1.12 per datum, where ten quadratic B-splines
 #: leave χ² ≈ 7–26 (they cannot represent a 2.5 m zone).
 DEFAULT_REGULARISATION = Regularisation(l2=25.0, tv=20.0, l1=50.0)
-#: Bridge modes of the identification model (see ``n_modes`` in :func:`identify`).
+#: Bridge modes of the identification model (see ``n_modes`` in ``identify``).
 DEFAULT_N_MODES = 24
 
 
@@ -57,7 +57,7 @@ REFIT_MARGIN = 2
 
 
 def _released_elements(problem: Problem, free: dict, threshold: float):
-    """Elements of the zones found at ``free`` (each widened by :data:`REFIT_MARGIN` elements), or ``None``.
+    """Elements of the zones found at ``free`` (each widened by ``REFIT_MARGIN`` elements), or ``None``.
 
     ``None`` when the regularisation has no sparsity weight or no element's
     loss exceeds ``threshold``: there is nothing to refit.
@@ -141,17 +141,17 @@ def identify(
 ) -> Identification:
     """Identify the stiffness factors of ``beam`` from measured vehicle accelerations.
 
-    ``beam``: the healthy identification model (:class:`vbijax.Beam`).
+    ``beam``: the healthy identification model (``vbijax.Beam``).
     ``vehicle``: the vehicle of every pass, or a sequence with one per
     measurement (passes given the same object share estimated parameters).
-    ``measurements``: :class:`~inverse.Measurement` s (one per pass; several
+    ``measurements``: ``inverse.Measurement`` s (one per pass; several
     speeds and/or vehicles). ``road``: ``None`` (smooth), a known
-    :class:`vbijax.Profile`, or :class:`~inverse.RoadEstimate` to estimate
-    the profile jointly. ``vehicle_estimate``: :class:`~inverse.VehicleEstimate`
+    ``vbijax.Profile``, or ``inverse.RoadEstimate`` to estimate
+    the profile jointly. ``vehicle_estimate``: ``inverse.VehicleEstimate``
     or a tuple of field names to estimate jointly (prior ±10 %).
 
     Damage parametrisation ``basis`` (default: one factor per element,
-    :meth:`DamageBasis.elements`) with factors in ``bounds`` = (f_min, 1)
+    ``DamageBasis.elements``) with factors in ``bounds`` = (f_min, 1)
     (default (0.05, 1)); ``regularisation`` (default L2 towards healthy,
     prior std 0.2 per element loss, total variation 20 and sparsity 50, see
     ``DEFAULT_REGULARISATION``). Model: ``dt`` (s, default the records' step; records
@@ -160,10 +160,10 @@ def identify(
     modal basis, several times faster than all modes; with 12 modes the
     truncation error of the static deflection near the supports is fitted
     by spurious losses of 20 % in the end elements, with 24 it stays near
-    the 5 % threshold; ``None`` = all modes), ``integrator``/``contact`` as in :func:`vbijax.simulate`. ``misfit``:
+    the 5 % threshold; ``None`` = all modes), ``integrator``/``contact`` as in ``vbijax.simulate``. ``misfit``:
     ``"time"``, ``"frequency"`` (with ``band`` (f_low, f_high) Hz) or a
-    :class:`~inverse.Misfit`. ``optimizer``: ``"lbfgs"``, ``"adam"`` or an
-    :class:`~inverse.Optimizer` (``max_iter``/``tol`` override its fields);
+    ``inverse.Misfit``. ``optimizer``: ``"lbfgs"``, ``"adam"`` or an
+    ``inverse.Optimizer`` (``max_iter``/``tol`` override its fields);
     ``n_starts`` starts run in parallel (near-healthy, then single bumps
     spread over the span). ``threshold``: EI loss defining zones.
     ``uncertainty``: compute the Laplace intervals of ``level``.
@@ -178,7 +178,7 @@ def identify(
     first fit's in ``result.history``; where it starts, the objective may
     step up once (released elements start again from a 1 % loss).
 
-    Returns an :class:`~inverse.Identification`.
+    Returns an ``inverse.Identification``.
     """
     t0 = time.perf_counter()
     vb._validate.require_x64("identify")

@@ -15,7 +15,7 @@ likelihood of the band-limited data. Limiting the band discards frequencies
 where the identification model is known to be inaccurate (e.g. the
 numerically damped axle-hop resonances at a coarse time step).
 
-The objective adds the damage :class:`~inverse.Regularisation` and the
+The objective adds the damage ``inverse.Regularisation`` and the
 whitened priors of the vehicle and road unknowns (``½‖η‖²``, ``½‖ρ‖²``).
 """
 
@@ -112,7 +112,7 @@ class Problem:
     """Everything the objective needs (a pytree: arrays are leaves, the rest static).
 
     ``beam``: the identification model (healthy); ``vehicles``: distinct
-    vehicles (nominal); ``road``: known :class:`vbijax.Profile` or ``None``;
+    vehicles (nominal); ``road``: known ``vbijax.Profile`` or ``None``;
     ``records[i]`` (n_i, n_ch_i) measured accelerations on the model grid;
     ``sigmas[i]`` (n_ch_i,) their noise standard deviations; ``basis``;
     ``vehicle_nominal`` (n_vehicles, n_names) nominal values of the estimated
@@ -120,8 +120,8 @@ class Problem:
     ``sparsity`` (n_elements,) the ``l1`` weights of the regularisation per
     element (``None``: its own), a leaf so that a refit changes them without
     recompiling. Static:
-    ``passes`` (:class:`PassInfo`), ``groups`` (passes simulated together,
-    see :meth:`simulate`), ``misfit``, ``regularisation``, the estimate specs,
+    ``passes`` (``PassInfo``), ``groups`` (passes simulated together,
+    see ``simulate``), ``misfit``, ``regularisation``, the estimate specs,
     model ``dt`` (s), ``n_modes``, integrator and contact law.
     """
 

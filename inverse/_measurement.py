@@ -1,10 +1,10 @@
 """Measured vehicle accelerations of one crossing, their loaders and resampling.
 
-A :class:`Measurement` is one pass of a vehicle over the bridge: the absolute
+A ``Measurement`` is one pass of a vehicle over the bridge: the absolute
 accelerations of some of its degrees of freedom (m/s², rad/s² for pitch),
 sampled every ``dt`` seconds from ``t = 0``, the instant the first axle is at
 the left support, at constant ``speed`` (m/s). This is the convention of
-:func:`vbijax.simulate` with ``approach_length = 0``, so record sample ``k``
+``vbijax.simulate`` with ``approach_length = 0``, so record sample ``k``
 and model sample ``k`` are the same instant.
 """
 
@@ -37,8 +37,8 @@ class Measurement:
     "pitch")``); ``None`` means all DOFs in the vehicle's order. ``noise``:
     optional standard deviation of the measurement noise per channel
     (n_channels,), same units; when absent it is estimated (see
-    :meth:`noise_level`). ``noise_is_estimate``: ``noise`` holds an estimate
-    (as :meth:`resample` stores it, from the record before resampling)
+    ``noise_level``). ``noise_is_estimate``: ``noise`` holds an estimate
+    (as ``resample`` stores it, from the record before resampling)
     rather than a known level, so identification may revise it from the
     residuals.
     """
@@ -207,7 +207,7 @@ def _positive(name, value) -> float:
 
 
 def estimate_noise(acc) -> np.ndarray:
-    """Per-column white-noise standard deviation from second differences (see :meth:`Measurement.noise_level`)."""
+    """Per-column white-noise standard deviation from second differences (see ``Measurement.noise_level``)."""
     a = np.asarray(acc, float)
     if a.shape[0] < 5:
         raise ValueError(f"vehicle_acceleration: need >= 5 samples to estimate the noise, got {a.shape[0]}")
@@ -232,7 +232,7 @@ def resample(acc, dt_old: float, dt_new: float):
     """Resample ``acc`` (n_t, n_ch) from step ``dt_old`` to the coarser ``dt_new``.
 
     Returns ``(resampled (m, n_ch), white-noise gain √Σh²)``; see
-    :meth:`Measurement.resample`.
+    ``Measurement.resample``.
     """
     a = np.asarray(acc, float)
     if dt_new < dt_old * (1.0 - 1e-9):
@@ -349,7 +349,7 @@ def load_csv(path, speed, *, dt=None, time_column: str = "time", channels=None, 
 
 
 def load_npz(path, speed=None, *, dt=None, noise=None) -> Measurement:
-    """Read a record from an NPZ archive (as written by :meth:`Measurement.save_npz`).
+    """Read a record from an NPZ archive (as written by ``Measurement.save_npz``).
 
     Keys: ``vehicle_acceleration`` (n_t, n_channels); ``time`` (n_t,) s or
     ``dt`` (scalar, s); optional ``channels`` (names), ``speed`` (m/s,

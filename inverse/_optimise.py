@@ -8,7 +8,7 @@ tqdm progress bar. Inside the step the starts are mapped with
 trials as the slowest one needs (each trial a full simulation). With a
 large body (three 2 700-step passes) it wedged the XLA CPU runtime of JAX
 0.10 under XLA's default CPU options; with vbijax's
-(:data:`vbijax.CPU_COMPILER_OPTIONS`) it runs, but the vehicle-off
+(``vbijax.CPU_COMPILER_OPTIONS``) it runs, but the vehicle-off
 benchmark took 183 s against 84 s mapped. The final objective values are
 those L-BFGS's line search computed at the final points (Adam's are evaluated
 with ``vmap``). A start stops when its objective decreased by
@@ -177,11 +177,11 @@ def _whitened_objective(w: Whitened, xi):
 
 @dataclasses.dataclass(frozen=True)
 class Trace:
-    """Outcome of :func:`minimise`: final ``params`` (leading axis = start),
+    """Outcome of ``minimise``: final ``params`` (leading axis = start),
     ``values`` (n_starts,), ``history`` (n_iter + 1, n_starts) objective per
     iteration (row 0 the start), ``iterations`` (n_starts,) used,
     ``converged`` (n_starts,) bool, ``pruned`` (n_starts,) bool: stopped
-    by :attr:`Optimizer.prune`."""
+    by ``Optimizer.prune``."""
 
     params: dict
     values: np.ndarray

@@ -17,11 +17,11 @@ identity, ``loss ≈ B u``. ``u = 0`` is the healthy bridge.
 
 Vehicle accelerations carry little information about element-to-element
 variations of EI, so one unknown per element needs a prior: the default of
-:func:`~inverse.identify` is :class:`Regularisation` with L2 towards healthy
+``inverse.identify`` is ``Regularisation`` with L2 towards healthy
 and total variation, which keeps a zone a run of nearly equal losses. A
 reduced smooth basis (B-splines, bumps) is better conditioned without a
 prior but biased for sharp zones narrower than its knot spacing.
-:class:`Regularisation` holds the optional penalties on the factors (L2
+``Regularisation`` holds the optional penalties on the factors (L2
 towards healthy, smoothed total variation).
 """
 
@@ -100,7 +100,7 @@ class DamageBasis:
     ``matrix`` B (n_elements, n_basis), dimensionless, element averages of
     the basis functions; ``lower`` the smallest admissible factor f_min (so
     c = 1 − lower); ``kind`` a label; ``sharpness`` s of the softplus.
-    Build with :meth:`elements`, :meth:`bsplines` or :meth:`bumps`, which
+    Build with ``elements``, ``bsplines`` or ``bumps``, which
     take ``bounds=(lower, 1)``.
     """
 
@@ -126,7 +126,7 @@ class DamageBasis:
     # ------------------------------------------------------------- build
     @classmethod
     def elements(cls, beam: vb.Beam, bounds=(0.05, 1.0)) -> "DamageBasis":
-        """One unknown per element (B = I): ill-posed without :class:`Regularisation`."""
+        """One unknown per element (B = I): ill-posed without ``Regularisation``."""
         return cls(np.eye(beam.n_elements), _check_bounds(bounds), "elements")
 
     @classmethod
@@ -189,7 +189,7 @@ class DamageBasis:
         return jax.nn.sigmoid(z / self.sharpness)
 
     def free(self, u):
-        """Inverse of :meth:`weights`: ``z = s·log(expm1(u/s))`` for ``u > 0``."""
+        """Inverse of ``weights``: ``z = s·log(expm1(u/s))`` for ``u > 0``."""
         v = jnp.asarray(u) / self.sharpness
         # log(expm1(v)) = v + log(−expm1(−v)) avoids overflow for large v.
         return self.sharpness * (v + jnp.log(-jnp.expm1(-v)))

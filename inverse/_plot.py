@@ -26,10 +26,10 @@ def _steps(edges, values):
 def plot_identification(result, true_factors=None, ax=None, title: str = "", posterior=None):
     """Identified stiffness factors per element (step line), the Laplace band and the truth.
 
-    ``result``: an :class:`~inverse.Identification`; ``true_factors``
+    ``result``: an ``inverse.Identification``; ``true_factors``
     (n_elements of the result, or any other count over the same span) drawn
     dashed; ``ax`` an existing axes; ``posterior``: optional
-    :class:`~inverse.PosteriorSamples` of the same result, whose mean and
+    ``inverse.PosteriorSamples`` of the same result, whose mean and
     highest-density band are drawn beside the Laplace ones. The zone
     threshold is drawn as a dotted line at ``1 − threshold``. Returns the
     figure.

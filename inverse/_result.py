@@ -31,7 +31,7 @@ def find_zones(factors, length: float, threshold: float = 0.05) -> list:
 
 @dataclasses.dataclass(frozen=True)
 class Identification(ElementGrid):
-    """Result of :func:`~inverse.identify`.
+    """Result of ``inverse.identify``.
 
     ``stiffness_factors`` (n_elements,): identified EI multipliers in
     (0, 1]; ``std``, ``lower``, ``upper`` (n_elements,): Laplace standard
@@ -42,18 +42,18 @@ class Identification(ElementGrid):
     ``objective`` final value; ``vehicles``: the vehicle of each pass, with
     any estimated fields set to their estimates; ``vehicle_estimates``:
     estimated fields per distinct vehicle, ``{name: (value, relative std)}``;
-    ``road``: the road used (given, or the estimated :class:`vbijax.Profile`),
+    ``road``: the road used (given, or the estimated ``vbijax.Profile``),
     ``road_std`` (n_road,) m for an estimated one; ``noise``: per pass the
     noise levels (n_ch,) behind the intervals; ``chi2_per_datum`` per pass at
     the optimum with the initial noise levels; ``element_length`` m;
-    ``threshold`` the default EI loss for :meth:`zones`; ``converged``
+    ``threshold`` the default EI loss for ``zones``; ``converged``
     whether the selected start met the tolerance; ``elapsed`` s wall clock.
     ``params`` the natural unknowns at the optimum and ``posterior`` the
-    :class:`~inverse.Posterior` (or ``None``). ``problem``: the
-    :class:`~inverse.Problem` of the final fit (records, noise levels as
+    ``inverse.Posterior`` (or ``None``). ``problem``: the
+    ``inverse.Problem`` of the final fit (records, noise levels as
     first given, priors with the refit's sparsity weights), for evaluating
-    :func:`~inverse.objective` at other points or sampling the posterior
-    (:func:`~inverse.sample_posterior`).
+    ``inverse.objective`` at other points or sampling the posterior
+    (``inverse.sample_posterior``).
     """
 
     stiffness_factors: np.ndarray
@@ -91,7 +91,7 @@ class Identification(ElementGrid):
 
     def zones(self, threshold: float | None = None) -> list:
         """Damage zones ``[(start m, end m, loss)]``: contiguous elements with loss above
-        ``threshold`` (default :attr:`threshold`), the loss being the run's maximum."""
+        ``threshold`` (default ``threshold``), the loss being the run's maximum."""
         return find_zones(self.stiffness_factors, self.length, self.threshold if threshold is None else threshold)
 
     def covers(self, true_factors) -> np.ndarray:

@@ -1,9 +1,9 @@
 """The full posterior of an identification by NUTS (blackjax), preconditioned by its Laplace approximation.
 
-The Laplace interval (:mod:`inverse._uncertainty`) is local: it is centred on
+The Laplace interval (``inverse._uncertainty``) is local: it is centred on
 the optimum, ignores the bound ``loss ≥ 0`` and cannot see a posterior that
 is far from Gaussian, such as the width–severity trade-off of a zone when
-the road is unknown. :func:`sample_posterior` draws from the posterior
+the road is unknown. ``sample_posterior`` draws from the posterior
 itself with the No-U-Turn Sampler (Hoffman & Gelman 2014) of blackjax, an
 optional dependency (``pip install "vbijax[sampling]"``).
 
@@ -12,7 +12,7 @@ whitened road and vehicle variables):
 
     log p(x) = −(½χ²(x) + R(x)) + Σ_k [log σ(z_k/s) + log sech²(u_k/c)],
 
-the objective of :func:`~inverse.identify` plus the log-Jacobian of
+the objective of ``inverse.identify`` plus the log-Jacobian of
 ``z → w = c·tanh(u/c)`` with ``u = s·softplus(z/s)`` (``c = 1 − f_min``, ``s``
 the basis' sharpness): the priors are densities with respect to the
 saturated weights ``w`` in [0, c), which for the per-element basis are the
@@ -31,7 +31,7 @@ below zero, a wall far steeper than the posterior's width that forces tiny
 steps; with ``t`` it falls off on the posterior's own scale. They run in
 whitened variables ``ξ``, ``x = x̂ + L ξ`` with ``L Lᵀ`` the Laplace
 covariance with the curvature of the kinked priors (total variation,
-sparsity) replaced by their own variances (:func:`_preconditioner`; the
+sparsity) replaced by their own variances (``_preconditioner``; the
 damage block taken in ``y`` as in ``u``: the softplus has unit slope where
 the losses are), so that the target is close to a standard normal where
 the approximation holds and NUTS needs only a step size: tuned by dual
@@ -161,14 +161,14 @@ def _split_rhat(x):
 
 @dataclasses.dataclass(frozen=True)
 class PosteriorSamples(ElementGrid):
-    """Draws from the posterior of an identification (:func:`sample_posterior`).
+    """Draws from the posterior of an identification (``sample_posterior``).
 
     ``samples`` (n_chains, n_samples, n_elements): stiffness factors;
     ``stiffness_factors`` (n_elements,) their posterior mean; ``road``
     (n_chains, n_samples, n_road) m, estimated road elevations at the
     identification's stations (``None`` when the road was not estimated);
     ``vehicle`` (n_chains, n_samples, n_vehicles, n_names) estimated vehicle
-    fields in their units (``None``); ``level`` of :meth:`interval`;
+    fields in their units (``None``); ``level`` of ``interval``;
     ``element_length`` m; ``lower_bound`` f_min of the parametrisation.
     Diagnostics per chain: ``step_size``, ``acceptance`` (mean acceptance
     probability), ``divergences`` (count after the warm-up), ``mean_steps``
@@ -222,12 +222,12 @@ class PosteriorSamples(ElementGrid):
 
     @property
     def lower(self) -> np.ndarray:
-        """(n_elements,) lower end of :meth:`interval`."""
+        """(n_elements,) lower end of ``interval``."""
         return self.interval()[0]
 
     @property
     def upper(self) -> np.ndarray:
-        """(n_elements,) upper end of :meth:`interval`."""
+        """(n_elements,) upper end of ``interval``."""
         return self.interval()[1]
 
     @property
@@ -293,9 +293,9 @@ def _preconditioner(problem, nat: dict, cov, damage: slice):
 
 def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_chains: int = 2, key=None,
                      level: float | None = None, max_tree_depth: int = 6, progress: bool = True) -> PosteriorSamples:
-    """Draw from the posterior of an :func:`~inverse.identify` result by NUTS (module docstring).
+    """Draw from the posterior of an ``inverse.identify`` result by NUTS (module docstring).
 
-    ``result``: an :class:`~inverse.Identification` computed with
+    ``result``: an ``inverse.Identification`` computed with
     ``uncertainty=True`` (its Laplace covariance preconditions the chains).
     ``n_chains`` chains of ``n_warmup`` tuning steps and ``n_samples``
     draws, one after another, from the ``jax.random`` ``key`` (default

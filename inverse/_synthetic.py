@@ -13,7 +13,7 @@ from ._measurement import Measurement
 def synthetic_measurement(beam: vb.Beam, vehicle, speed: float, dt: float, *, factors=None, road=None,
                           channels=("bounce", "pitch"), noise: float = 0.05, key=None, n_modes=None,
                           integrator=None, contact=None, known_noise: bool = False) -> Measurement:
-    """Simulate one crossing and return it as a noisy :class:`Measurement`.
+    """Simulate one crossing and return it as a noisy ``Measurement``.
 
     ``beam`` with stiffness ``factors`` (n_elements,) applied (default
     healthy), ``vehicle`` at ``speed`` m/s over ``road``, sampled every ``dt``

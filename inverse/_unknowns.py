@@ -36,7 +36,7 @@ class VehicleEstimate:
     ``names``: dataclass fields of the vehicle holding a mass, inertia,
     stiffness or damping (e.g. ``("body_mass", "front_tyre_stiffness")``);
     each must be a positive scalar. The nominal values are those of the
-    vehicle passed to :func:`~inverse.identify`. Passes that share the same
+    vehicle passed to ``inverse.identify``. Passes that share the same
     vehicle object share the estimated values.
     """
 
@@ -77,7 +77,7 @@ class VehicleEstimate:
         return jnp.asarray(nominal) * jnp.exp(self.prior_std * eta)
 
     def apply(self, vehicle, nominal, eta):
-        """The vehicle with ``names`` set to :meth:`values` (eta (n_names,), traceable)."""
+        """The vehicle with ``names`` set to ``values`` (eta (n_names,), traceable)."""
         values = self.values(nominal, eta)
         return dataclasses.replace(vehicle, **{n: values[j] for j, n in enumerate(self.names)})
 
@@ -132,10 +132,10 @@ class RoadEstimate:
         return self.level_std * params[0] + self.increment_std * inc
 
     def profile(self, stations, params) -> vb.Profile:
-        """The estimated road as a :class:`vbijax.Profile`."""
+        """The estimated road as a ``vbijax.Profile``."""
         return vb.Profile(stations, self.elevation(params))
 
     def whiten(self, elevation) -> np.ndarray:
-        """Inverse of :meth:`elevation` with the level set to the first elevation."""
+        """Inverse of ``elevation`` with the level set to the first elevation."""
         e = np.asarray(elevation, float)
         return np.concatenate([[e[0] / self.level_std], np.diff(e) / self.increment_std])

@@ -151,7 +151,7 @@ def test_help_lists_every_option_with_units():
             for opt in action.option_strings:
                 if opt in units:
                     assert units[opt] in action.help, (name, opt)
-    assert "docs/SCENARIO.md" in subs["simulate"].format_help()
+    assert "docs/scenario-files.md" in subs["simulate"].format_help()
 
 
 def test_console_script_end_to_end(tmp_path):

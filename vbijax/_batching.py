@@ -1,7 +1,7 @@
 """How vbijax's time loop batches under ``jax.vmap``.
 
 ``vmap`` batches an operation by adding the mapped axis in front. The time
-loop is written with batch axes last (:mod:`vbijax._small`), where each
+loop is written with batch axes last (``vbijax._small``), where each
 operation of a step is an elementwise loop over the scenarios, which
 vectorises on CPU whatever the (small) physical sizes; with the axis in front
 the innermost loops run over a few modes or axles instead. The wrappers here
@@ -11,8 +11,8 @@ evaluated, and derivatives (forward, reverse, and ``vmap`` of them) are
 JAX's own of the plain function, through a ``jax.custom_jvp`` whose rule is
 ``jax.jvp`` of that function.
 
-* :func:`vmap_batch_last`: under ``vmap``, move the mapped axis last.
-* :func:`vmap_in_chunks`: under ``vmap``, map over the scenarios in groups
+* ``vmap_batch_last``: under ``vmap``, move the mapped axis last.
+* ``vmap_in_chunks``: under ``vmap``, map over the scenarios in groups
   of a bounded size, one group after the other, so that a group's working
   set stays in cache.
 """
@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 from jax.custom_derivatives import SymbolicZero
 
-#: How :func:`vmap_batch_last` treats an argument that ``vmap`` does not map.
+#: How ``vmap_batch_last`` treats an argument that ``vmap`` does not map.
 ARGUMENT_KINDS = ("carry", "const", "shared")
 
 
@@ -95,14 +95,14 @@ def _batched_as(evaluate, rule, fun):
 def vmap_batch_last(fun, kinds, forward=None):
     """``fun`` whose ``jax.vmap`` adds the mapped axis last, not first.
 
-    ``fun(*args)`` follows :mod:`vbijax._small`'s convention (batch axes
+    ``fun(*args)`` follows ``vbijax._small``'s convention (batch axes
     trail), so batching it by moving every mapped axis last and calling it
     again is correct. ``kinds[i]`` says what an unmapped leaf of argument
     ``i`` becomes: ``"carry"`` broadcast to the batch (a loop state, whose
     type must not change from step to step), ``"const"`` given a trailing
     axis of 1 (it broadcasts against batched data), ``"shared"`` left as it
     is (``fun`` reads it without batch axes, e.g. through
-    :func:`~vbijax._small.rpad`). Every output is mapped. Nested ``vmap``
+    ``vbijax._small.rpad``). Every output is mapped. Nested ``vmap``
     stacks the axes last in the same way. ``forward``: the same function as
     computed when not differentiated (e.g. a time loop without checkpoints);
     default ``fun``.

@@ -138,11 +138,11 @@ class Beam:
     ``damping_ratio`` ξ of the Rayleigh damping fitted to modes 1 and 2 of the
     undamaged beam (seed eq. 8.3–8.4); ``stiffness_factors`` the damage, an EI
     multiplier in (0, 1] per element; ``supports`` a tuple of
-    :class:`Support`. Static: ``n_elements`` and ``support_locations``, each
+    ``Support``. Static: ``n_elements`` and ``support_locations``, each
     support as (element, ξ) so that supports stay at the same fraction of the
     span when the length is traced.
 
-    Build it with :meth:`uniform` or :meth:`from_elements`, which validate.
+    Build it with ``uniform`` or ``from_elements``, which validate.
     """
 
     length: object
@@ -186,7 +186,7 @@ class Beam:
         """Prismatic beam: modulus ``E`` (Pa), second moment ``I`` (m⁴), mass per length (kg/m).
 
         ``supports`` defaults to simply supported at both ends; give a list of
-        :class:`Support` or ``(kind, position)`` pairs with kind in
+        ``Support`` or ``(kind, position)`` pairs with kind in
         pinned/roller/fixed; interior supports make a continuous beam.
         """
         n = v.check_int("n_elements", n_elements, 1)
@@ -297,7 +297,7 @@ class Beam:
         return self._modes(n_modes, method)
 
     def _modes(self, n_modes, method="auto", undamaged=None):
-        """:meth:`modes`; ``undamaged``: this beam's :func:`undamaged_eigen`, when already at hand."""
+        """``modes``; ``undamaged``: this beam's ``undamaged_eigen``, when already at hand."""
         n_free = self.free_dofs.size
         n = n_free if n_modes is None else n_modes
         p = 2 * n + 8
@@ -433,7 +433,7 @@ def _inv2(a):
 
 
 def _mul_node_blocks(diag, upper, x):
-    """Block-tridiagonal matrix (as :func:`_node_blocks` gives it) times ``x`` (n, 2, k) → (n, 2, k)."""
+    """Block-tridiagonal matrix (as ``_node_blocks`` gives it) times ``x`` (n, 2, k) → (n, 2, k)."""
     out = _mul2(diag, x)
     out = out.at[:-1].add(_mul2(upper, x[1:]))
     return out.at[1:].add(_mul2(jnp.swapaxes(upper, -1, -2), x[:-1]))

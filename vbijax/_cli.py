@@ -12,7 +12,7 @@ import math
 import sys
 from pathlib import Path
 
-_EPILOG_SCENARIO = "Scenario keys, units and defaults: docs/SCENARIO.md; examples: examples/*.toml."
+_EPILOG_SCENARIO = "Scenario keys, units and defaults: docs/scenario-files.md; examples: examples/*.toml."
 #: What ``vbijax sweep`` adds to the store: the crossings' labels (read back by ``vbijax plot STORE/``).
 _SWEEP_JSON = "vbijax_sweep.json"
 

@@ -9,12 +9,12 @@ traffic is small into one function (its ``small while loop hoisting``,
 governed by the backend option ``xla_cpu_small_while_loop_byte_threshold``,
 which JAX's per-jit ``compiler_options`` cannot set). Importing vbijax adds
 ``--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1e8``
-to ``XLA_FLAGS`` (:data:`SMALL_LOOP_FLAG`) unless the variable already sets
+to ``XLA_FLAGS`` (``SMALL_LOOP_FLAG``) unless the variable already sets
 backend options, ``VBIJAX_KEEP_XLA_FLAGS=1`` is set, or JAX's CPU backend
 was already started (then a warning says so: import vbijax first). Measured
 on the seed half car (12 modes, 2-core CPU): one crossing 2.8 → 0.9 ms, its
 gradient over the 50 factors 9.2 → 2.4 ms (with the checkpointing that suits
-it, :func:`vbijax._simulate.auto_checkpoint`), a sweep ~5 % faster. The
+it, ``vbijax._simulate.auto_checkpoint``), a sweep ~5 % faster. The
 threshold (10⁸ bytes per iteration) keeps the heaviest loops, e.g. a
 1 024-scenario ``vmap`` over all 99 modes, on the thunk runtime, whose
 parallel execution of independent operations is faster there (74–78 against
@@ -29,7 +29,7 @@ faster (425 → 731 crossings/s on the 2-core development CPU; single crossings
 are unaffected). They are applied only where the default backend is the CPU
 and the call is compiled at top level (JAX refuses compiler options on a jit
 nested in a user's own ``jit``, where the user's options rule, see
-:data:`CPU_COMPILER_OPTIONS`).
+``CPU_COMPILER_OPTIONS``).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def _backend_started() -> bool:
 
 
 def _add_small_loop_flag() -> bool:
-    """Add :data:`SMALL_LOOP_FLAG` where allowed; whether small loops run as single kernels on CPU."""
+    """Add ``SMALL_LOOP_FLAG`` where allowed; whether small loops run as single kernels on CPU."""
     flags = os.environ.get("XLA_FLAGS", "")
     if os.environ.get("VBIJAX_KEEP_XLA_FLAGS") or "xla_backend_extra_options" in flags:
         match = re.search(r"xla_cpu_small_while_loop_byte_threshold=(\d+)", flags)
@@ -89,7 +89,7 @@ CPU_COMPILER_OPTIONS = {"xla_cpu_experimental_ynn_fusion_type": ""}
 
 
 def jit(fun=None, **jit_kwargs):
-    """``jax.jit`` that adds :data:`CPU_COMPILER_OPTIONS` when called at top level.
+    """``jax.jit`` that adds ``CPU_COMPILER_OPTIONS`` when called at top level.
 
     Two jitted versions of ``fun`` share its static configuration: one with
     the options (used when the call is not itself being traced) and a plain

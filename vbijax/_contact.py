@@ -7,9 +7,9 @@ minus the displacement of the top of the tyre. The tyre force ``P``
 (compression positive) acts downward on the beam through the same Hermite
 shape functions and upward on the vehicle.
 
-* :class:`LinearContact` — bilateral spring–damper, ``P = k δ + c δ̇``; the
+* ``LinearContact`` — bilateral spring–damper, ``P = k δ + c δ̇``; the
   wheel is always attached (tension is possible and flagged).
-* :class:`SmoothContact` — unilateral, the wheel may lift off. The force is a
+* ``SmoothContact`` — unilateral, the wheel may lift off. The force is a
   softplus-smoothed ``max(k δ + c δ̇, 0)``:
   ``P = ε·softplus((k δ + c δ̇)/ε)`` with ``ε = k·ℓ`` and ``ℓ`` the smoothing
   length (m); it differs from the linear law by at most ``ε·ln 2`` at the
@@ -89,7 +89,7 @@ def solve_axle_forces(law, s0, sdot0, coupling, kappa_s, kappa_v, k, c, delta_s,
     ``s = s0 − κ_s S P`` and ``ṡ = ṡ0 − κ_v S P``, with ``S = Gᵀ A⁻¹ G`` the
     (n_axles, n_axles) flexibility of the coupled system seen from the
     contact points (physical axes first, any batch axes last, as in
-    :mod:`vbijax._small`). This solves ``P = law(δ_s + s, ṡ)``: exactly in one linear
+    ``vbijax._small``). This solves ``P = law(δ_s + s, ṡ)``: exactly in one linear
     solve for the linear law, by ``law.iterations`` Newton steps from
     ``guess`` for the smooth one. Returns ``(P, s, ṡ, residual)``.
     """

@@ -8,21 +8,21 @@ Hilber–Hughes–Taylor (1977) α-method, in the sign convention of Abaqus
     u₁ = u₀ + Δt v₀ + Δt² ((1/2 − β) a₀ + β a₁),   v₁ = v₀ + Δt ((1 − γ) a₀ + γ a₁),
 
 where F holds the tyre forces, which depend on the state. ``α = 0`` is
-Newmark's method; :class:`Newmark` takes any (β, γ).
+Newmark's method; ``Newmark`` takes any (β, γ).
 
 For α < 0 the acceleration variable ``a₁`` satisfies the equation of motion
 at t₀ + (1 + α)Δt, not at t₁, and is only first-order accurate (Erlicher,
-Bonaventura & Bursi 2002). :func:`equilibrium_acceleration` gives the
+Bonaventura & Bursi 2002). ``equilibrium_acceleration`` gives the
 acceleration that satisfies equilibrium at t₁, ``M⁻¹(F₁ − C v₁ − K u₁)``,
 from the (second-order) u₁, v₁ and F₁: second-order accurate, and equal to
 ``a₁`` for Newmark.
 
-An integrator is stateless: :meth:`factorise` computes once what is constant
+An integrator is stateless: ``factorise`` computes once what is constant
 (the effective matrix ``A = M + (1 + α)(γΔt C + βΔt² K)``, diagonal for the
 bridge in modal coordinates, a small dense inverse for the vehicles);
-:meth:`init` builds the start :class:`State`; :meth:`step` advances one step
+``init`` builds the start ``State``; ``step`` advances one step
 at O(n_modes·n_axles²) cost, the tyre forces solved inside the step by
-:func:`~vbijax._contact.solve_axle_forces`.
+``vbijax._contact.solve_axle_forces``.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ class State(NamedTuple):
     ``qdd``, ``fq``, ``y``, ``yd``, ``ydd`` read the rows.
 
     The rows travel stacked because a step is then a few products with
-    constant coefficient arrays (see :class:`Stepper`) instead of a dozen
+    constant coefficient arrays (see ``Stepper``) instead of a dozen
     separate updates: on CPU a step of this size costs per operation, not
     per flop.
     """
@@ -70,7 +70,7 @@ class State(NamedTuple):
 
 
 class Stepper(NamedTuple):
-    """What :meth:`factorise` precomputes (all constant over the run).
+    """What ``factorise`` precomputes (all constant over the run).
 
     A step, written out (module docstring; ``c₁ = Δt(1 − γ)``, ``c₂ =
     Δt²(1/2 − β)``, ``κ_s = βΔt²``, ``κ_v = γΔt``, ``a₁ = 1 + α``): the
@@ -110,14 +110,14 @@ class _AlphaMethod:
     gamma: float
 
     def _coefficients(self, dt):
-        """``(a₁, κ_s, κ_v, c₁, c₂)`` of :class:`Stepper`."""
+        """``(a₁, κ_s, κ_v, c₁, c₂)`` of ``Stepper``."""
         al, be, ga = self.alpha, self.beta, self.gamma
         return 1.0 + al, be * dt * dt, ga * dt, dt * (1.0 - ga), dt * dt * (0.5 - be)
 
     def _predictor(self, dt, rows):
         """``(P, k)``: ``P`` (rows, rows, *dt) maps ``[u; u̇; ü; …]`` to ``[ũ; ũ̇; 0; …]`` and
         ``k = [κ_s, κ_v, 1, 0, …]`` (rows, *dt), so that ``P x + k ü₀`` is the row stack
-        of a step before the new tyre forces (:class:`Stepper`)."""
+        of a step before the new tyre forces (``Stepper``)."""
         _, ks, kv, c1, c2 = self._coefficients(dt)
         one, zero = jnp.ones_like(dt), jnp.zeros_like(dt)
         pad = [zero] * (rows - 3)

@@ -1,13 +1,13 @@
 """Result files: every output array of a run in an NPZ, with JSON metadata; CSV export.
 
-An NPZ written by :func:`save_result` holds each array field of
-:class:`~vbijax.Result` under its own name (float64, bit for bit), the
+An NPZ written by ``save_result`` holds each array field of
+``vbijax.Result`` under its own name (float64, bit for bit), the
 bridge response at the output points (``points`` (n_p,) m and
 ``bridge_displacement_at_points`` / ``_velocity_`` / ``_acceleration_``
 (n_t, n_p)), and ``metadata``: a JSON text with the format tag, the full
 normalised scenario (when there is one), the vbijax, JAX and NumPy versions
 and the precision (``float64``, or ``float32`` for a run with
-``dtype=float32``: every array then has that dtype). :func:`load_result` reads it back exactly, with
+``dtype=float32``: every array then has that dtype). ``load_result`` reads it back exactly, with
 ``np.load(..., allow_pickle=False)``: a file holding Python objects is
 refused, never unpickled.
 """
@@ -104,9 +104,9 @@ def _points(result, scenario, points) -> np.ndarray:
 
 
 def save_result(path, result, scenario=None, *, points=None, metadata: dict | None = None) -> Path:
-    """Write ``result`` (a :class:`~vbijax.Result`) to ``path`` (``.npz``).
+    """Write ``result`` (a ``vbijax.Result``) to ``path`` (``.npz``).
 
-    ``scenario``: the :class:`~vbijax.Scenario` it came from (stored in full
+    ``scenario``: the ``vbijax.Scenario`` it came from (stored in full
     in the metadata; its output points are used). ``points``: bridge
     positions (m) whose displacement, velocity and acceleration histories are
     stored as well (default: the scenario's, else midspan). ``metadata``:
@@ -241,11 +241,11 @@ def _shapes(meta, arrays) -> dict:
 
 
 def load_result(path):
-    """Read a result file written by :func:`save_result`: the :class:`~vbijax.Result`, exactly.
+    """Read a result file written by ``save_result``: the ``vbijax.Result``, exactly.
 
     The arrays come back as NumPy float64 arrays, bit for bit those saved;
     the result's methods (``bridge_acceleration(x)``, ``lift_off``, ...) work
-    on them. Raises :class:`ResultFileError` (a ``ValueError``) naming the
+    on them. Raises ``ResultFileError`` (a ``ValueError``) naming the
     file and the problem: not an NPZ, pickled objects, a missing or
     mis-shaped array, non-finite values, an unknown format version.
     """
@@ -291,7 +291,7 @@ def _unit(dof: str, kind: int) -> str:
 
 
 def csv_columns(result, points) -> tuple[list[str], np.ndarray]:
-    """Header names (with units) and the (n_t, n_columns) table that :func:`export_csv` writes."""
+    """Header names (with units) and the (n_t, n_columns) table that ``export_csv`` writes."""
     pts = np.atleast_1d(np.asarray(points, float))
     cols, data = ["t [s]"], [np.asarray(result.t)]
     n_a = np.asarray(result.contact_force).shape[1]
@@ -353,7 +353,7 @@ _ID_ARRAYS = ("stiffness_factors", "std", "lower", "upper")
 class ElementGrid:
     """Geometry of per-element results on equal elements: needs ``stiffness_factors``
     (n_elements,) and ``element_length`` (m); shared by identification results in memory
-    (:class:`inverse.Identification`) and read back from files."""
+    (``inverse.Identification``) and read back from files."""
 
     @property
     def n_elements(self) -> int:
@@ -401,9 +401,9 @@ class IdentificationFile(ElementGrid):
 
 def save_identification(path, identification, scenario=None, *, true_factors=None, data_file=None,
                         options: dict | None = None) -> Path:
-    """Write an :class:`inverse.Identification` to ``path`` (``.npz``) with JSON metadata.
+    """Write an ``inverse.Identification`` to ``path`` (``.npz``) with JSON metadata.
 
-    ``scenario``: the :class:`~vbijax.Scenario` of the model (stored in
+    ``scenario``: the ``vbijax.Scenario`` of the model (stored in
     full); ``true_factors`` (n_elements,): a known damage to compare with;
     ``data_file``: the measurement file (its path and SHA-256 are stored);
     ``options``: the identification settings (JSON). Returns the path.
@@ -453,7 +453,7 @@ def file_format(path) -> str:
 
 
 def load_identification(path) -> IdentificationFile:
-    """Read a file written by :func:`save_identification` (no pickle; shapes and finiteness checked)."""
+    """Read a file written by ``save_identification`` (no pickle; shapes and finiteness checked)."""
     path, meta, npz = _open(path, formats=(ID_FORMAT,))
     with npz:
         f = _read(path, npz, "stiffness_factors")

@@ -254,8 +254,8 @@ def plot_contact(result):
 
 
 def plot_road(road):
-    """Road elevation (mm) against x (m): a :class:`~vbijax.Profile`, or the road each
-    axle of a :class:`~vbijax.Result` met (the bridge span shaded). Returns the figure."""
+    """Road elevation (mm) against x (m): a ``vbijax.Profile``, or the road each
+    axle of a ``vbijax.Result`` met (the bridge span shaded). Returns the figure."""
     from ._road import Profile
     from ._simulate import Result
 
@@ -313,9 +313,9 @@ def sweep_features(sweep: dict, labels: dict, channel: str = "vehicle_accelerati
                    f_band=None) -> dict:
     """Damage features of each crossing of a sweep, against its healthy reference.
 
-    ``sweep``: what :func:`vbijax.sweep` / :func:`vbijax.load_sweep` return;
+    ``sweep``: what ``vbijax.sweep`` / ``vbijax.load_sweep`` return;
     ``labels``: per crossing ``location`` (m, ``None`` healthy), ``severity``,
-    ``speed`` and ``seed`` (as :class:`~vbijax.SweepPlan` gives them). The
+    ``speed`` and ``seed`` (as ``vbijax.SweepPlan`` gives them). The
     reference of a crossing is the healthy one at the same speed and road.
     Returns ``change`` (n,) % — RMS of the difference over the RMS of the
     reference (common samples) — and ``shift`` (n,) Hz — change of the
@@ -384,7 +384,7 @@ def plot_sweep(sweep: dict, labels: dict, channel: str = "vehicle_acceleration",
     """Sweep summary: the response change (%) and the spectral-peak shift (Hz) against
     damage location (m) and severity (EI loss, %), averaged over speeds and roads.
 
-    Arguments as :func:`sweep_features`. Returns the figure (two heat maps).
+    Arguments as ``sweep_features``. Returns the figure (two heat maps).
     """
     plt = _plt()
     feats = sweep_features(sweep, labels, channel, dof, f_band)

@@ -108,7 +108,7 @@ def iso8608(
     geometric mean, 16e-6 m³ for class A; the seed uses 32e-6, the class A
     upper bound). Sampled every ``dx`` m over ``[start, start + length]``;
     ``patch_length`` applies a tyre-patch moving average. Returns a
-    :class:`Profile`.
+    ``Profile``.
     """
     if not isinstance(road_class, str) or road_class.upper() not in ISO8608_GD:
         raise ValueError(f"road_class: must be one of A–H, got {road_class!r}")
@@ -154,8 +154,8 @@ def _harmonic_sum(s, n, amp, theta, block=256):
 class RandomRoad:
     """Recipe for ISO 8608 roads, one realisation per ``jax.random`` key.
 
-    Holds the arguments of :func:`iso8608` (all but the key); used by
-    :func:`vbijax.sweep` to draw a road per scenario inside ``vmap``.
+    Holds the arguments of ``iso8608`` (all but the key); used by
+    ``vbijax.sweep`` to draw a road per scenario inside ``vmap``.
     """
 
     road_class: str = "A"

@@ -4,21 +4,21 @@ A scenario holds the beam (geometry, material, supports, damping, damage), the
 vehicle(s) (a built-in type and its parameters, or M/C/K matrices), the road
 (smooth, ISO 8608 class and seed, or a profile file), the motion (speed,
 acceleration, approach), the time step, integrator, contact law and the bridge
-positions to report. ``docs/SCENARIO.md`` documents every key with its unit.
+positions to report. ``docs/scenario-files.md`` documents every key with its unit.
 
-The file is read with the standard library's :mod:`tomllib`, which parses
+The file is read with the standard library's ``tomllib``, which parses
 data and never evaluates code. Validation runs in three stages so that a
 mistake costs nothing: (1) pure-Python checks of every key (type, range,
 unknown keys with a did-you-mean hint); (2) a resource estimate (time steps,
 memory) against the memory available; (3) construction of the vbijax
 objects, whose own checks (a beam that is a mechanism, an indefinite vehicle
 mass) are reported under the key of the table they came from. Every failure
-is a :class:`ScenarioError` (a ``ValueError``) whose message starts with the
+is a ``ScenarioError`` (a ``ValueError``) whose message starts with the
 key path, e.g. ``vehicle.front_tyre_stiffness: must be > 0, got -3``.
 
 A sweep file is a scenario file with a ``[sweep]`` table (damage locations ×
-severities × speeds × road seeds): :func:`load_sweep_file` validates it into
-a :class:`SweepPlan` for :func:`vbijax.sweep`, checking the memory of a chunk
+severities × speeds × road seeds): ``load_sweep_file`` validates it into
+a ``SweepPlan`` for ``vbijax.sweep``, checking the memory of a chunk
 and suggesting a chunk size that fits.
 """
 
@@ -407,7 +407,7 @@ def _n_dof(cfg) -> int:
 
 
 def _end_time(L: float, events) -> float:
-    """Time (s) when the last axle leaves the span, as :func:`vbijax.simulate` computes it."""
+    """Time (s) when the last axle leaves the span, as ``vbijax.simulate`` computes it."""
     t_end = 0.0
     for key, start, speed, acc, offsets in events:
         try:
@@ -490,7 +490,7 @@ def read_profile(file: str, base_dir: Path | str | None = None, *, key: str = "f
     whitespace, ``#`` comments and one optional header line. ``.npz``: arrays
     ``x`` and ``elevation`` (read without pickle). ``x`` must be finite and
     strictly increasing with at least 2 stations. Relative paths are taken
-    from ``base_dir``. Errors are :class:`ScenarioError` under ``key``.
+    from ``base_dir``. Errors are ``ScenarioError`` under ``key``.
     """
     path = _resolve(file, base_dir)
     if not path.exists():
@@ -637,10 +637,10 @@ class Scenario:
     ``config`` is the scenario with every default filled in (JSON-serialisable;
     it goes into result files). ``vehicle`` is a vehicle (with ``speed`` m/s,
     ``acceleration`` m/s², ``approach_length`` m) or a tuple of
-    :class:`~vbijax.MovingVehicle`. ``dt``, ``duration`` s; ``points`` bridge
+    ``vbijax.MovingVehicle``. ``dt``, ``duration`` s; ``points`` bridge
     positions (m) to report; ``n_steps`` the number of time steps;
     ``memory_estimate`` bytes; ``inputs`` the data files read, by key
-    (``{"road.file": {"path", "sha256", "n_stations"}}``). :meth:`run`
+    (``{"road.file": {"path", "sha256", "n_stations"}}``). ``run``
     simulates it.
     """
 
@@ -664,7 +664,7 @@ class Scenario:
     inputs: dict = dataclasses.field(default_factory=dict)
 
     def simulate_kwargs(self) -> dict:
-        """Keyword arguments of :func:`vbijax.simulate` besides ``beam`` and ``vehicle``."""
+        """Keyword arguments of ``vbijax.simulate`` besides ``beam`` and ``vehicle``."""
         kw = dict(dt=self.dt, road=self.road, integrator=self.integrator, contact=self.contact,
                   duration=self.duration, n_modes=self.n_modes, gravity=self.gravity, bridge_points=self.points)
         if self.config["precision"] == "float32":
@@ -674,7 +674,7 @@ class Scenario:
         return kw
 
     def run(self):
-        """Simulate the scenario: :func:`vbijax.simulate` → :class:`~vbijax.Result`."""
+        """Simulate the scenario: ``vbijax.simulate`` → ``vbijax.Result``."""
         from ._simulate import simulate
 
         return simulate(self.beam, self.vehicle, **self.simulate_kwargs())
@@ -728,24 +728,24 @@ def _load(path, parse):
 
 
 def load_scenario(path) -> Scenario:
-    """Read and validate a TOML scenario file (see ``docs/SCENARIO.md``).
+    """Read and validate a TOML scenario file (see ``docs/scenario-files.md``).
 
     Relative file names inside it (``road.file``) are taken from the file's
-    folder. Raises :class:`ScenarioError` naming the file and the key path.
+    folder. Raises ``ScenarioError`` naming the file and the key path.
     """
     return _load(path, parse_scenario)
 
 
 def parse_scenario(data: Mapping, *, base_dir=None, source: str | None = None) -> Scenario:
-    """Validate a scenario given as a mapping (what :func:`tomllib.loads` returns).
+    """Validate a scenario given as a mapping (what ``tomllib.loads`` returns).
 
-    ``base_dir`` resolves relative profile files. Raises :class:`ScenarioError`.
+    ``base_dir`` resolves relative profile files. Raises ``ScenarioError``.
     """
     return _parse(data, base_dir, source)
 
 
 def _parse(data: Mapping, base_dir, source, travel=None, check_memory=True) -> Scenario:
-    """:func:`parse_scenario`; ``travel`` (lo, hi) m overrides the stretch the road must cover
+    """``parse_scenario``; ``travel`` (lo, hi) m overrides the stretch the road must cover
     (a sweep's longest run), ``check_memory`` off where the caller estimates memory itself."""
     if isinstance(data, Mapping) and "sweep" in data:
         raise ScenarioError("sweep", "this is a sweep file: run it with 'vbijax sweep' (vb.load_sweep_file), not as "
@@ -938,18 +938,18 @@ MAX_SWEEP_SCENARIOS = 1_000_000
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class SweepPlan:
-    """A validated sweep file: a base :class:`Scenario` and the grid of crossings to run.
+    """A validated sweep file: a base ``Scenario`` and the grid of crossings to run.
 
     Scenario ``i`` has a damage zone of ``zone_length`` m centred at
     ``labels["location"][i]`` (m; ``None`` for the healthy reference) with EI
     loss ``labels["severity"][i]``, runs at ``labels["speed"][i]`` m/s on the
     road of seed ``labels["seed"][i]`` (``None``: the base road). ``factors``
     (n, n_elements), ``speeds`` (n,) m/s, ``road`` ``None`` / a Profile / a
-    :class:`~vbijax.RandomRoad`, ``road_keys`` (n, 2) uint32 or ``None``;
+    ``vbijax.RandomRoad``, ``road_keys`` (n, 2) uint32 or ``None``;
     ``config`` the normalised ``[sweep]`` table; ``n_steps`` steps of the
     longest crossing (every scenario runs that long); ``memory_per_scenario``
-    bytes; ``bridge_f1`` Hz of the healthy beam. :meth:`run` calls
-    :func:`vbijax.sweep`.
+    bytes; ``bridge_f1`` Hz of the healthy beam. ``run`` calls
+    ``vbijax.sweep``.
     """
 
     scenario: Scenario
@@ -972,7 +972,7 @@ class SweepPlan:
         return int(self.factors.shape[0])
 
     def sweep_kwargs(self) -> dict:
-        """Keyword arguments of :func:`vbijax.sweep` besides beam, vehicle and stiffness factors."""
+        """Keyword arguments of ``vbijax.sweep`` besides beam, vehicle and stiffness factors."""
         s = self.scenario
         kw = dict(speed=self.speeds, dt=s.dt, road=self.road, outputs=self.outputs,
                   bridge_points=self.bridge_points, integrator=s.integrator, contact=s.contact, n_modes=s.n_modes,
@@ -984,7 +984,7 @@ class SweepPlan:
         return kw
 
     def run(self, store=None, progress: bool = True) -> dict:
-        """Run the sweep (resumable in ``store``): :func:`vbijax.sweep`'s dict of channels."""
+        """Run the sweep (resumable in ``store``): ``vbijax.sweep``'s dict of channels."""
         from ._sweep import sweep
 
         return sweep(self.scenario.beam, self.scenario.vehicle, self.factors, store=store, progress=progress,
@@ -1004,7 +1004,7 @@ class SweepPlan:
 
 def load_sweep_file(path) -> SweepPlan:
     """Read and validate a sweep file: a scenario file with a ``[sweep]`` table (see
-    ``docs/SCENARIO.md``). Raises :class:`ScenarioError` naming the file and key path."""
+    ``docs/scenario-files.md``). Raises ``ScenarioError`` naming the file and key path."""
     return _load(path, parse_sweep)
 
 
@@ -1017,7 +1017,7 @@ def _channel_width(name: str, n_vdof: int, n_axles: int, n_points: int) -> int:
 
 
 def parse_sweep(data: Mapping, *, base_dir=None, source: str | None = None) -> SweepPlan:
-    """Validate a sweep given as a mapping; see :func:`load_sweep_file`."""
+    """Validate a sweep given as a mapping; see ``load_sweep_file``."""
     from ._sweep import CHANNELS
 
     top = _Table(data, "", TOP_KEYS + ("sweep",))

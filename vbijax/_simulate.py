@@ -85,7 +85,7 @@ class CoupledSystem:
     def contact_modes(self, drive):
         """(n_axles, n_modes, *batch): mode-shape values at each contact point (zero off the span).
 
-        Arrays follow :mod:`vbijax._small` (batch axes last). The drive's
+        Arrays follow ``vbijax._small`` (batch axes last). The drive's
         element indices are either shared by the batch, ``(n_axles,)``, or
         one per scenario, ``(n_axles, *batch)``.
         """
@@ -136,7 +136,7 @@ class CoupledSystem:
 
     def solve_forces(self, s_mat, stepper, gap0, rate0, kappa_s, kappa_v, guess):
         """Tyre forces of the step; ``gap0``/``rate0`` are those with P = 0 added, ``s_mat``
-        the bridge's flexibility at the contact points (see :meth:`predicted_gap`)."""
+        the bridge's flexibility at the contact points (see ``predicted_gap``)."""
         if self.n_vehicle_dof:
             s_mat = s_mat + stepper.flex_vehicle
         solved, forced = np.asarray(self.solved, int), np.asarray(self.forced, int)
@@ -183,9 +183,9 @@ class Result:
     modal coordinates with ``mode_shapes`` (n_dof, n_modes) and
     ``modal_stiffness`` ω² (n_modes,) 1/s²;
     ``contact_residual`` (n_t,) relative residual of the contact solve;
-    ``points`` (n_p,) m, the ``bridge_points`` of :func:`simulate` (as given, float64), and
+    ``points`` (n_p,) m, the ``bridge_points`` of ``simulate`` (as given, float64), and
     ``bridge_{displacement,velocity,acceleration}_at_points`` (n_t, n_p)
-    the beam's response there (as :meth:`bridge_displacement` etc. give it,
+    the beam's response there (as ``bridge_displacement`` etc. give it,
     computed inside the time loop; ``None`` in a result built without them).
     Accelerations are in equilibrium at each output time unless
     ``simulate(..., acceleration_output="algorithmic")``.
@@ -240,7 +240,7 @@ class Result:
     @property
     def lift_off(self):
         """(n_t, n_axles) bool: tyre force below 0.1 % of its static load (airborne, or
-        in tension under :class:`LinearContact`)."""
+        in tension under ``LinearContact``)."""
         return self.contact_force < 1e-3 * self.static_load
 
     @property
@@ -300,7 +300,7 @@ def _drive(beam, moving, road, t):
 
 
 def build_system(beam: Beam, moving, contact, gravity, n_modes, undamaged=None) -> CoupledSystem:
-    """Assemble the coupled system (traceable); ``undamaged`` as :func:`~vbijax._beam.undamaged_eigen` gives it."""
+    """Assemble the coupled system (traceable); ``undamaged`` as ``vbijax._beam.undamaged_eigen`` gives it."""
     omega, phi = beam._modes(n_modes, undamaged=undamaged)
     alpha_r, beta_r = beam._rayleigh_coefficients(undamaged)
     lins = [mv.vehicle.as_linear() for mv in moving]
@@ -365,7 +365,7 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
     modal coordinates and equilibrium-relative vehicle DOFs are well scaled,
     whereas a float32 eigensolve of the beam would not resolve mode 1).
     ``undamaged``: the undamaged beam's eigenpairs where already at hand
-    (:func:`~vbijax._beam.undamaged_eigen`), else computed here.
+    (``vbijax._beam.undamaged_eigen``), else computed here.
     Returns ``(system, stepper, state0, rest, t, x, drive)``.
     """
     system = build_system(beam, moving, contact, gravity, n_modes, undamaged)
@@ -381,12 +381,12 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
 
 
 #: Largest modal basis whose time loop runs with the scenario axis last under ``vmap`` (and in
-#: :func:`~vbijax.sweep`); with more modes the leading axis is as fast or faster (seed beam, all
+#: ``vbijax.sweep``); with more modes the leading axis is as fast or faster (seed beam, all
 #: 99 modes: sweep 85 against 47 crossings/s; vmap in groups of 16, 285–325 against 259–305).
 TRAILING_MAX_MODES = 32
 
 
-#: Scenarios per group of a ``vmap`` of :func:`simulate` (see :func:`~vbijax._batching.vmap_in_chunks`):
+#: Scenarios per group of a ``vmap`` of ``simulate`` (see ``vbijax._batching.vmap_in_chunks``):
 #: small enough that a group's set-up and time loop work in cache. Seed half car, 1024 scenarios,
 #: groups interleaved in one process: 12 modes 2257–2293 crossings/s in groups of 16, 2102–2175 of
 #: 32, 1693–1803 of 256, 1628 all at once; all 99 modes 290 of 16, 166 of 256, 140 at once.
@@ -400,9 +400,9 @@ CARRY_BUDGET = 64 * 2**20
 def auto_checkpoint(n_steps: int, carry_bytes: int = 0) -> int:
     """Default checkpointing of the time loop for ``n_steps`` steps of a
     ``carry_bytes`` state: blocks of √n steps (O(√n) states) where the loops
-    run as single kernels (:func:`vbijax._compile.small_loops`: CPU), else 1
+    run as single kernels (``vbijax._compile.small_loops``: CPU), else 1
     (every step's state kept, its internals recomputed in the reverse pass)
-    while the states fit in :data:`CARRY_BUDGET`, and √n blocks beyond.
+    while the states fit in ``CARRY_BUDGET``, and √n blocks beyond.
 
     The faster scheme depends on the runtime (seed half car, 12 modes,
     gradient over the 50 factors): as single kernels, blocks take 2.4 ms
@@ -424,7 +424,7 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
     step is rematerialised under ``jax.checkpoint`` in the reverse pass);
     ``b ≥ 2`` one state per block of b steps (each block recomputed, then
     stepped back: memory n/b + b states). ``None``: see
-    :func:`auto_checkpoint`. Seed half car, 12 modes, gradient over the 50
+    ``auto_checkpoint``. Seed half car, 12 modes, gradient over the 50
     factors with the loops as single kernels (CPU): 2.5 ms storing
     everything, 3.7 ms per step, 2.3–2.5 ms in blocks of 10–200 steps.
     """
@@ -525,15 +525,15 @@ def simulate(
     acceleration_output: str = "equilibrium",
     bridge_points=(),
 ) -> Result:
-    """Simulate vehicles crossing a beam; returns a :class:`Result`.
+    """Simulate vehicles crossing a beam; returns a ``Result``.
 
     ``vehicle``: a vehicle (with ``speed`` m/s, ``acceleration`` m/s² and
     ``approach_length`` m of rigid road before the bridge; its first axle
     starts at ``x = −approach_length``), or a list of
-    :class:`~vbijax.MovingVehicle` with their own starts and speeds.
-    ``dt`` s; ``road`` a :class:`Profile` or ``None`` (smooth);
-    ``integrator`` :class:`HHT` (default α = −0.41421) or :class:`Newmark`;
-    ``contact`` :class:`LinearContact` (default) or :class:`SmoothContact`.
+    ``vbijax.MovingVehicle`` with their own starts and speeds.
+    ``dt`` s; ``road`` a ``Profile`` or ``None`` (smooth);
+    ``integrator`` ``HHT`` (default α = −0.41421) or ``Newmark``;
+    ``contact`` ``LinearContact`` (default) or ``SmoothContact``.
     ``duration`` (s) defaults to the time the last axle leaves the span and
     must be given when speeds are traced (``vmap``/``grad`` over speed).
     ``n_modes`` truncates the bridge modal basis (default: all modes, exact).
@@ -541,7 +541,7 @@ def simulate(
     the time loop in float32 (set-up still in float64; within 1 % of float64
     on the seed cases, see ``tests/test_precision.py``).
     ``checkpoint_every``: what reverse mode stores, see
-    :func:`~vbijax._simulate.integrate`: ``0`` everything, ``1`` each step's
+    ``vbijax._simulate.integrate``: ``0`` everything, ``1`` each step's
     state (the default while those fit in 64 MiB), ``b`` one state per
     block of b steps (the default beyond, b = √n_steps).
     ``acceleration_output``: ``"equilibrium"`` (default) reports the
@@ -558,8 +558,8 @@ def simulate(
     At t = 0 the vehicles are at rest in static equilibrium on the road, the
     bridge undeformed. Works under ``jit``, ``vmap`` and ``grad``; computes in
     float64 (enable JAX's x64 mode). Under ``vmap`` the scenarios run in
-    groups of :data:`VMAP_GROUP`, with up to :data:`TRAILING_MAX_MODES` modes
-    stepped with the scenario axis last (:mod:`vbijax._batching`); values and
+    groups of ``VMAP_GROUP``, with up to ``TRAILING_MAX_MODES`` modes
+    stepped with the scenario axis last (``vbijax._batching``); values and
     derivatives are those of the plain ``vmap``.
     """
     v.require_x64("simulate")

@@ -138,9 +138,9 @@ def _loop_chunk(system, stepper, state0, shapes, rest, *, integrator, outputs, c
                 acceleration_output, scenario_last, shared_drive):
     """A chunk's time loop → dict of requested channels, (chunk, n_steps + 1, …) each.
 
-    With ``scenario_last`` (up to :data:`TRAILING_MAX_MODES` bridge modes,
-    decided by :func:`sweep`) one loop steps the whole chunk (see
-    :mod:`vbijax._small`), each operation an elementwise loop over
+    With ``scenario_last`` (up to ``TRAILING_MAX_MODES`` bridge modes,
+    decided by ``sweep``) one loop steps the whole chunk (see
+    ``vbijax._small``), each operation an elementwise loop over
     scenarios. With more modes the loop itself is vmapped with a drive per
     scenario (measured 85 against 47 crossings/s scenario-last with a shared
     drive, all 99 modes of the seed beam).
@@ -247,9 +247,9 @@ def sweep(
     (n_scenarios, n_elements) in (0, 1]; ``speed`` m/s, scalar or
     (n_scenarios,); ``vehicle_params`` a dict of vehicle field names to
     (n_scenarios,) arrays (e.g. ``{"body_mass": masses}``); ``road`` ``None``,
-    a :class:`Profile` shared by all, or a :class:`RandomRoad` drawn per
+    a ``Profile`` shared by all, or a ``RandomRoad`` drawn per
     scenario from ``road_keys`` (n_scenarios, 2) (default: split of key 0).
-    ``outputs`` names channels of :data:`CHANNELS`; ``bridge_points`` (m) for
+    ``outputs`` names channels of ``CHANNELS``; ``bridge_points`` (m) for
     the ``bridge_*`` channels. All scenarios run for the longest crossing;
     samples after a scenario's own end (last axle off the span) are NaN and
     ``n_samples`` (n_scenarios,) gives each one's count.
@@ -259,11 +259,11 @@ def sweep(
     up to a multiple of the device count and the padding dropped.
     ``workers``: chunks whose time loops run at once in threads (default: the
     CPU cores on a single CPU device, else 1); the results do not depend on it.
-    ``checkpoint_every`` as in :func:`~vbijax.simulate`, default 0 (one
+    ``checkpoint_every`` as in ``vbijax.simulate``, default 0 (one
     plain scan: a sweep is forward-only, and the blocks of the reverse-mode
     checkpointing cost ~20 % of a forward step). ``store``: directory for a
     resumable run (see module docs).
-    ``acceleration_output`` as in :func:`~vbijax.simulate`.
+    ``acceleration_output`` as in ``vbijax.simulate``.
     """
     v.require_x64("sweep")
     if not isinstance(beam, Beam):

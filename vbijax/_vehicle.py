@@ -1,6 +1,6 @@
 """Vehicle models: moving forces, sprung mass, quarter car, half car, generic.
 
-Every vehicle reduces to a :class:`LinearVehicle`: mass, damping and
+Every vehicle reduces to a ``LinearVehicle``: mass, damping and
 stiffness matrices of the vehicle on its suspension (tyres removed), a
 contact matrix ``L`` (n_axles, n_dof) that gives the displacement of the top
 of each tyre, the tyre spring/damper per axle and the axle offsets behind the

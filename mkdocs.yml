@@ -1,0 +1,52 @@
+site_name: vbijax
+site_description: Differentiable vehicle–bridge interaction simulation on JAX
+repo_url: ""
+docs_dir: docs
+site_dir: site
+strict: true
+theme:
+  name: material
+  features:
+    - content.code.copy
+    - navigation.sections
+nav:
+  - Home: index.md
+  - Simulations and sweeps: usage.md
+  - Damage identification: identification.md
+  - Theory: theory.md
+  - Verification: verification.md
+  - Performance: performance.md
+  - Command line: cli.md
+  - Scenario files: scenario-files.md
+  - Notebooks:
+      - Quarter-car verification: notebooks/01_quarter_car_verification.ipynb
+      - Half car on a class A road: notebooks/02_half_car_class_a.ipynb
+      - A damage sweep: notebooks/03_damage_sweep.ipynb
+      - Damage identification: notebooks/04_damage_identification.ipynb
+  - API reference:
+      - vbijax: api/vbijax.md
+      - inverse: api/inverse.md
+  - Dependencies: dependencies.md
+  - Changelog: changelog.md
+markdown_extensions:
+  - tables
+  - admonition
+  - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+plugins:
+  - search
+  - mkdocs-jupyter:
+      execute: false
+      include_source: true
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: ["."]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: false
+            heading_level: 2
+            merge_init_into_class: true
