@@ -15,6 +15,7 @@ descent through the differentiable simulator ``vbijax.simulate``.
 * ``plot_identification`` — identified vs true field with the band.
 """
 
+from ._file import IdentificationFile, load_identification, save_identification
 from ._identify import crossing_time, identify
 from ._loss import Misfit, Problem, objective
 from ._measurement import Measurement, estimate_noise, load_csv, load_npz
@@ -31,5 +32,6 @@ __all__ = [
     "Measurement", "load_csv", "load_npz", "estimate_noise", "DamageBasis", "Regularisation", "VehicleEstimate",
     "RoadEstimate", "Misfit", "Problem", "objective", "Optimizer", "minimise", "identify", "crossing_time",
     "Identification", "find_zones", "synthetic_measurement", "Posterior", "laplace", "plot_identification",
-    "PosteriorSamples", "sample_posterior", "log_density",
+    "PosteriorSamples", "sample_posterior", "log_density", "IdentificationFile", "save_identification",
+    "load_identification",
 ]

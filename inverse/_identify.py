@@ -20,8 +20,6 @@ import jax.numpy as jnp
 import numpy as np
 
 import vbijax as vb
-from vbijax._simulate import _check_road_covers
-from vbijax._vehicle import exit_time, step_count
 
 from ._loss import Misfit, PassInfo, Problem, objective, pass_groups
 from ._measurement import Measurement
@@ -77,7 +75,7 @@ def _released_elements(problem: Problem, free: dict, threshold: float):
 
 def crossing_time(beam_length: float, vehicle, speed: float) -> float:
     """Time (s) from the first axle at the left support to the last axle leaving the span."""
-    return exit_time(float(beam_length), 0.0, float(speed), 0.0, np.asarray(vehicle.offsets(), float).tolist())
+    return vb.MovingVehicle(vehicle, float(speed)).exit_time(beam_length)
 
 
 def _vehicles_per_pass(vehicle, n: int) -> list:
@@ -181,7 +179,7 @@ def identify(
     Returns an ``inverse.Identification``.
     """
     t0 = time.perf_counter()
-    vb._validate.require_x64("identify")
+    vb.require_x64("identify")
     if not isinstance(beam, vb.Beam):
         raise ValueError(f"beam: must be a vb.Beam, got {type(beam).__name__}")
     if not np.allclose(np.asarray(beam.stiffness_factors), 1.0):
@@ -213,7 +211,7 @@ def identify(
     if n_modes == "auto":
         n_modes = min(DEFAULT_N_MODES, int(beam.free_dofs.size))
     if n_modes is not None:
-        vb._validate.check_int("n_modes", n_modes, 1)
+        vb.check_int("n_modes", n_modes, 1)
         if n_modes > beam.free_dofs.size:
             raise ValueError(f"n_modes: must be <= {beam.free_dofs.size} (free DOFs of the beam), got {n_modes}")
     L = float(beam.length)
@@ -229,7 +227,7 @@ def identify(
         except ValueError as err:
             raise ValueError(f"{where}.{err}") from None
         rec.check_covers(crossing, where=where)
-        steps = step_count(crossing, dt)
+        steps = vb.step_count(crossing, dt)
         n = min(rec.n_samples, steps + 1)
         passes.append(PassInfo(m.speed, index[i], cols, n, steps * dt))
         records.append(np.asarray(rec.vehicle_acceleration[:n]))
@@ -271,7 +269,7 @@ def identify(
     elif isinstance(road, vb.Profile):
         # Over each pass's compared crossing (the model itself runs a group's longest one).
         for m, v in zip(measurements, items):
-            _check_road_covers(road, beam, [vb.MovingVehicle(v, m.speed)], crossing_time(L, v, m.speed))
+            vb.check_road_covers(road, [vb.MovingVehicle(v, m.speed)], crossing_time(L, v, m.speed))
         known_road = road
     elif road is not None:
         raise ValueError(f"road: must be None (smooth), a vb.Profile or an inverse.RoadEstimate, "
@@ -296,7 +294,7 @@ def identify(
     changes = {k: val for k, val in (("max_iter", max_iter), ("tol", tol)) if val is not None}
     if changes:
         optimizer = dataclasses.replace(optimizer, **changes)
-    n_starts = vb._validate.check_int("n_starts", n_starts, 1)
+    n_starts = vb.check_int("n_starts", n_starts, 1)
     if not 0.0 < threshold < 1.0:
         raise ValueError(f"threshold: must lie in (0, 1) (an EI loss), got {threshold!r}")
     if not 0.0 < level < 1.0:

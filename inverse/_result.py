@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from vbijax._io import ElementGrid
+from ._grid import ElementGrid
 
 
 def find_zones(factors, length: float, threshold: float = 0.05) -> list:

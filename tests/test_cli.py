@@ -10,6 +10,7 @@ import pytest
 from test_io import small_run
 from test_scenario import small, toml_dumps
 
+import inverse
 import vbijax as vb
 from vbijax._cli import _parser, main
 
@@ -31,6 +32,7 @@ def case(tmp_path):
     return path
 
 
+@pytest.mark.slow
 def test_simulate_writes_result_csv_and_summary(case, tmp_path, capsys):
     out = tmp_path / "out" / "run.npz"
     rc, stdout, stderr = run_cli(["simulate", case, "-o", out], capsys)
@@ -49,6 +51,7 @@ def test_simulate_writes_result_csv_and_summary(case, tmp_path, capsys):
     assert stderr.splitlines()[-1] == f"wrote {out}, {out.with_suffix('.csv')}"
 
 
+@pytest.mark.slow
 def test_simulate_points_and_csv_options(case, tmp_path, capsys):
     out, csv = tmp_path / "run.npz", tmp_path / "elsewhere.csv"
     rc, stdout, _ = run_cli(["simulate", case, "-o", out, "--csv", csv, "--points", "5", "20", "-q"], capsys)
@@ -67,6 +70,7 @@ def test_simulate_check_runs_nothing(case, tmp_path, capsys):
     assert not list(tmp_path.glob("*.npz"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["summary", "histories", "spectra", "contact", "road"])
 def test_plot_every_kind(tmp_path, capsys, kind):
     scenario, result = small_run()
@@ -121,6 +125,7 @@ def test_errors_are_one_line_with_status_2(tmp_path, capsys, argv, message):
     assert "Traceback" not in err and not list(tmp_path.glob("*.npz"))
 
 
+@pytest.mark.slow
 def test_diverging_run_writes_nothing(case, tmp_path, capsys, monkeypatch):
     # A run that blows up (e.g. Newmark with 2β < γ at too large a step) returns non-finite
     # histories; the CLI must refuse to write them as a result.
@@ -166,6 +171,7 @@ def test_console_script_end_to_end(tmp_path):
 
 
 # --------------------------------------------------------------------------- sweep
+@pytest.mark.slow
 def test_sweep_runs_into_a_store_and_plots(tmp_path, capsys):
     data = small()
     data["sweep"] = {"locations": [12.5], "severities": [0.3], "zone_length": 6.25, "chunk_size": 2,
@@ -254,11 +260,11 @@ def test_identify_writes_a_result_and_plots(tmp_path, capsys, monkeypatch):
     assert measurements[0].channels == ("bounce", "pitch") and measurements[0].speed == 10.0
     assert kw["band"] == (0.5, 20.0) and kw["n_starts"] == 1 and kw["max_iter"] == 7
     np.testing.assert_array_equal(road.elevation, scenario.road.elevation)
-    ident = vb.load_identification(out)
+    ident = inverse.load_identification(out)
     np.testing.assert_array_equal(ident.stiffness_factors, np.linspace(0.7, 1.0, 4))
     np.testing.assert_array_equal(ident.true_factors, scenario.beam.stiffness_factors)  # ... and the truth kept
     assert ident.metadata["options"]["misfit"] == "frequency" and len(ident.metadata["data"]["sha256"]) == 64
-    assert ident.zones == [(0.0, 18.75, pytest.approx(0.3))] and stdout.startswith("identification: objective 1.5")
+    assert ident.zones() == [(0.0, 18.75, pytest.approx(0.3))] and stdout.startswith("identification: objective 1.5")
     fig = tmp_path / "id.png"
     rc, _, err = run_cli(["plot", out, "-o", fig, "--dpi", "40"], capsys)
     assert rc == 0 and fig.read_bytes()[:4] == b"\x89PNG", err

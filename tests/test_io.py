@@ -140,7 +140,7 @@ def test_nan_result_is_not_returned_as_valid(tmp_path, saved):
 
 @pytest.mark.parametrize("meta, message", [
     (dict(format="something"), "metadata.format: expected 'vbijax.result', got 'something'"),
-    (dict(format_version=2), "metadata.format_version: this vbijax reads 1 to 1, got 2"),
+    (dict(format_version=2), "metadata.format_version: this version reads 1 to 1 of 'vbijax.result', got 2"),
     (dict(n_elements="4"), "metadata.n_elements: must be an integer >= 1, got '4'"),
     (dict(n_elements=5), "mode_shapes: expected shape (12, 8)"),
     (dict(dof_names=["a"]), "vehicle_displacement: expected shape"),
@@ -230,6 +230,7 @@ def test_csv_names_repeated_dofs_apart():
     assert len(cols) == len(set(cols))
 
 
+@pytest.mark.slow
 def test_float32_runs_round_trip(tmp_path):
     scenario = vb.parse_scenario(small(precision="float32"))
     result = scenario.run()

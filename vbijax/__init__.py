@@ -11,9 +11,10 @@ from ._beam import Beam, Support, zone_factors  # noqa: I001
 from ._contact import LinearContact, SmoothContact
 from ._integrator import HHT, Newmark
 from ._road import ISO8608_GD, Profile, iso8608
-from ._simulate import Result, simulate
+from ._simulate import Result, check_road_covers, simulate
+from ._validate import check_int, require_x64
 from ._spectrum import amplitude_spectrum, spectral_peak
-from ._vehicle import HalfCar, LinearVehicle, MovingForce, MovingVehicle, QuarterCar, SprungMass
+from ._vehicle import HalfCar, LinearVehicle, MovingForce, MovingVehicle, QuarterCar, SprungMass, step_count
 
 __version__ = "0.1.0"
 
@@ -22,18 +23,19 @@ __all__ = [
     "ISO8608_GD",
     "Profile", "iso8608", "Result", "simulate", "amplitude_spectrum", "spectral_peak", "HalfCar",
     "LinearVehicle", "MovingForce", "MovingVehicle", "QuarterCar", "SprungMass", "__version__",
+    "check_road_covers", "step_count", "check_int", "require_x64",
 ]
 
 # Scenario files, result files and figures (the user-facing side).
 from ._io import (  # noqa: E402
-    IdentificationFile,
     ResultFileError,
+    archive_format,
     export_csv,
-    load_identification,
+    load_archive,
     load_metadata,
     load_points,
     load_result,
-    save_identification,
+    save_archive,
     save_result,
 )
 from ._plot import (  # noqa: E402
@@ -60,7 +62,7 @@ from ._scenario import (  # noqa: E402
 __all__ += [
     "Scenario", "ScenarioError", "SweepPlan", "load_scenario", "parse_scenario", "load_sweep_file", "parse_sweep",
     "read_profile", "ResultFileError", "save_result", "load_result", "load_metadata", "load_points", "export_csv",
-    "IdentificationFile", "save_identification", "load_identification", "plot_time_histories", "plot_spectra",
+    "save_archive", "load_archive", "archive_format", "plot_time_histories", "plot_spectra",
     "plot_contact", "plot_road", "plot_summary", "plot_sweep", "sweep_features", "plot_verification",
 ]
 

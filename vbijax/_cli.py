@@ -302,7 +302,6 @@ def _identify(args) -> None:
 
     import inverse
 
-    from ._io import save_identification
     from ._scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -348,7 +347,7 @@ def _identify(args) -> None:
     if not np.all(np.isfinite(ident.stiffness_factors)):
         raise _UserError("the identification returned non-finite factors; nothing written. Check the data, dt and "
                          "the scenario")
-    save_identification(out, ident, scenario, true_factors=None if np.allclose(truth, 1.0) else truth,
+    inverse.save_identification(out, ident, scenario, true_factors=None if np.allclose(truth, 1.0) else truth,
                         data_file=args.data, options=options)
     print(ident.summary())
     _progress(args, f"wrote {out}")
@@ -396,12 +395,12 @@ def _plot(args) -> None:
         fig.savefig(args.output, dpi=args.dpi)
         print(f"wrote {args.output}", file=sys.stderr)
         return
-    from ._io import ID_FORMAT, file_format, load_identification
+    from ._io import archive_format
 
-    if file_format(args.result) == ID_FORMAT:
+    if archive_format(args.result) == "vbijax.identification":
         import inverse
 
-        ident = load_identification(args.result)
+        ident = inverse.load_identification(args.result)
         fig = inverse.plot_identification(ident, ident.true_factors,
                                           title=f"identified EI factors ({args.result.name})")
         args.output.parent.mkdir(parents=True, exist_ok=True)

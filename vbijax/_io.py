@@ -26,6 +26,9 @@ import numpy as np
 
 FORMAT = "vbijax.result"
 FORMAT_VERSION = 1
+#: ``formats`` of ``_open`` that accepts any tag (to tell files apart), with any version up to this.
+ANY_FORMAT = object()
+FORMAT_VERSION_LIMIT = 2**31
 #: Result fields that are not arrays (kept in the metadata).
 _STATIC = ("n_elements", "dof_names")
 POINT_ARRAYS = ("points", "bridge_displacement_at_points", "bridge_velocity_at_points",
@@ -163,17 +166,22 @@ def _metadata(path: Path, npz, formats) -> dict:
             raise ValueError("not a JSON object")
     except ValueError as exc:
         raise ResultFileError(f"{path}: metadata: not a JSON object ({exc})") from None
+    if formats is ANY_FORMAT and isinstance(meta.get("format"), str):
+        formats = {meta["format"]: FORMAT_VERSION_LIMIT}
     if meta.get("format") not in formats:
         want = " or ".join(repr(f) for f in formats)
         raise ResultFileError(f"{path}: metadata.format: expected {want}, got {meta.get('format')!r}")
+    newest = formats[meta["format"]]
     version = meta.get("format_version")
-    if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version <= FORMAT_VERSION:
-        raise ResultFileError(f"{path}: metadata.format_version: this vbijax reads 1 to {FORMAT_VERSION}, "
-                              f"got {version!r}")
+    if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version <= newest:
+        raise ResultFileError(f"{path}: metadata.format_version: this version reads 1 to {newest} of "
+                              f"{meta['format']!r}, got {version!r}")
     return meta
 
 
-def _open(path, formats=(FORMAT,)) -> tuple[Path, dict, zipfile.ZipFile]:
+def _open(path, formats=None) -> tuple[Path, dict, zipfile.ZipFile]:
+    """Open a vbijax NPZ archive; ``formats`` maps each accepted format tag to its newest version."""
+    formats = {FORMAT: FORMAT_VERSION} if formats is None else formats
     path = Path(path)
     if not path.exists():
         raise ResultFileError(f"{path}: no such file")
@@ -345,133 +353,42 @@ def export_csv(path, result, points=None) -> Path:
     return path
 
 
-# --------------------------------------------------------------------------- identification files
-ID_FORMAT = "vbijax.identification"
-_ID_ARRAYS = ("stiffness_factors", "std", "lower", "upper")
+# --------------------------------------------------------------------------- the container, for other packages
+def save_archive(path, format: str, arrays: dict, metadata: dict, *, format_version: int = 1) -> Path:
+    """Write ``arrays`` and JSON ``metadata`` atomically to the NPZ file ``path`` (``.npz``).
 
-
-class ElementGrid:
-    """Geometry of per-element results on equal elements: needs ``stiffness_factors``
-    (n_elements,) and ``element_length`` (m); shared by identification results in memory
-    (``inverse.Identification``) and read back from files."""
-
-    @property
-    def n_elements(self) -> int:
-        return int(self.stiffness_factors.size)
-
-    @property
-    def length(self) -> float:
-        return self.element_length * self.n_elements
-
-    @property
-    def element_centres(self) -> np.ndarray:
-        """(n_elements,) m."""
-        return (np.arange(self.n_elements) + 0.5) * self.element_length
-
-
-@dataclasses.dataclass(frozen=True)
-class IdentificationFile(ElementGrid):
-    """An identification read back from its file (what ``vbijax identify`` writes).
-
-    ``stiffness_factors`` (n_elements,) identified EI factors; ``std``,
-    ``lower``, ``upper`` (n_elements,) the interval of ``level`` (``None``
-    when run without uncertainty); ``true_factors`` (n_elements,) the
-    scenario's own damage when it had one (``None`` otherwise);
-    ``history`` (n_iter + 1,) objective per iteration; ``element_length`` m;
-    ``threshold`` the EI loss defining zones; ``metadata`` the rest
-    (objective, convergence, zones, scenario, data file, versions).
+    The container of vbijax's files, public for packages built on vbijax
+    (``inverse`` writes its identification files with it). ``format`` is the
+    file's tag (e.g. ``"vbijax.result"``) and ``format_version`` its version;
+    both, the creation time and the vbijax, JAX and NumPy versions are added
+    to ``metadata``, which must be JSON-serialisable without NaN or inf.
+    ``arrays``: name → NumPy array (no object arrays: files are read without
+    pickle). Returns the path.
     """
-
-    stiffness_factors: np.ndarray
-    std: np.ndarray | None
-    lower: np.ndarray | None
-    upper: np.ndarray | None
-    true_factors: np.ndarray | None
-    history: np.ndarray
-    level: float
-    threshold: float
-    element_length: float
-    metadata: dict
-
-    @property
-    def zones(self) -> list:
-        """Damage zones ``[(start m, end m, loss)]`` as identified."""
-        return [tuple(z) for z in self.metadata["zones"]]
-
-
-def save_identification(path, identification, scenario=None, *, true_factors=None, data_file=None,
-                        options: dict | None = None) -> Path:
-    """Write an ``inverse.Identification`` to ``path`` (``.npz``) with JSON metadata.
-
-    ``scenario``: the ``vbijax.Scenario`` of the model (stored in
-    full); ``true_factors`` (n_elements,): a known damage to compare with;
-    ``data_file``: the measurement file (its path and SHA-256 are stored);
-    ``options``: the identification settings (JSON). Returns the path.
-    """
-    import hashlib
-
     path = _check_output_path(path, ".npz")
-    f = np.asarray(identification.stiffness_factors, dtype=np.float64)
-    n = f.size
-    arrays = {"stiffness_factors": f, "history": np.asarray(identification.history, dtype=np.float64),
-              "element_centres": (np.arange(n) + 0.5) * float(identification.element_length)}
-    for name in ("std", "lower", "upper"):
-        value = getattr(identification, name)
-        if value is not None:
-            arrays[name] = np.asarray(value, dtype=np.float64)
-    if true_factors is not None:
-        t = np.asarray(true_factors, dtype=np.float64)
-        if t.shape != (n,):
-            raise ValueError(f"true_factors: must have shape ({n},), got {t.shape}")
-        arrays["true_factors"] = t
-    data = None
-    if data_file is not None:
-        data = {"path": str(data_file), "sha256": hashlib.sha256(Path(data_file).read_bytes()).hexdigest()}
-    meta = {
-        "format": ID_FORMAT, "format_version": 1,
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "versions": _versions(), "precision": "float64", "level": float(identification.level),
-        "threshold": float(identification.threshold), "element_length": float(identification.element_length),
-        "objective": float(identification.objective), "converged": bool(identification.converged),
-        "n_iterations": int(identification.n_iterations), "elapsed": float(identification.elapsed),
-        "zones": [[float(a), float(b), float(c)] for a, b, c in identification.zones()],
-        "chi2_per_datum": [float(x) for x in identification.chi2_per_datum],
-        "vehicle_estimates": [{k: list(v) for k, v in est.items()} for est in identification.vehicle_estimates],
-        "scenario": None if scenario is None else scenario.config,
-        "scenario_source": None if scenario is None else scenario.source,
-        "data": data, "options": options or {}, "arrays": sorted(arrays),
-    }
+    meta = {"format": format, "format_version": int(format_version),
+            "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "versions": _versions(), **metadata}
     return _write_npz(path, meta, arrays)
 
 
-def file_format(path) -> str:
-    """The ``format`` tag of a vbijax NPZ file (``vbijax.result`` or ``vbijax.identification``)."""
+def load_archive(path, formats: dict) -> tuple[dict, dict]:
+    """Read an NPZ file written by ``save_archive``: ``(metadata, arrays)``.
+
+    ``formats`` maps each accepted format tag to the newest version the
+    caller reads; another tag or a newer version is refused. Every array is
+    read without pickle and must be float64 and finite. Raises
+    ``ResultFileError`` naming the file and the problem.
+    """
+    path, meta, npz = _open(path, formats=dict(formats))
+    with npz:
+        arrays = {name: _read(path, npz, name) for name in npz.files if name != "metadata"}
+    return meta, arrays
+
+
+def archive_format(path) -> str:
+    """The ``format`` tag of a vbijax NPZ file (e.g. ``"vbijax.result"``), read from its metadata."""
     path = Path(path)
-    _, meta, npz = _open(path, formats=(FORMAT, ID_FORMAT))
+    _, meta, npz = _open(path, formats=ANY_FORMAT)
     npz.close()
     return meta["format"]
-
-
-def load_identification(path) -> IdentificationFile:
-    """Read a file written by ``save_identification`` (no pickle; shapes and finiteness checked)."""
-    path, meta, npz = _open(path, formats=(ID_FORMAT,))
-    with npz:
-        f = _read(path, npz, "stiffness_factors")
-        n = f.size
-        arrays = {"stiffness_factors": f, "history": _read(path, npz, "history")}
-        for name in ("std", "lower", "upper", "true_factors"):
-            arrays[name] = _read(path, npz, name) if name in npz.files else None
-    for name in ("stiffness_factors", "std", "lower", "upper", "true_factors"):
-        a = arrays[name]
-        if a is not None and a.shape != (n,):
-            raise ResultFileError(f"{path}: {name}: expected shape ({n},), got {a.shape}")
-    if f.ndim != 1 or n < 1:
-        raise ResultFileError(f"{path}: stiffness_factors: must be a non-empty 1-D array, got shape {f.shape}")
-    for key in ("level", "threshold", "element_length"):
-        value = meta.get(key)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-            raise ResultFileError(f"{path}: metadata.{key}: must be a number > 0, got {value!r}")
-    if not isinstance(meta.get("zones"), list):
-        raise ResultFileError(f"{path}: metadata.zones: must be a list, got {meta.get('zones')!r}")
-    return IdentificationFile(**arrays, level=float(meta["level"]), threshold=float(meta["threshold"]),
-                              element_length=float(meta["element_length"]), metadata=meta)

@@ -28,7 +28,7 @@ from ._contact import LinearContact, solve_axle_forces
 from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
 from ._road import Profile
 from ._small import matvec, rpad
-from ._vehicle import MovingForce, MovingVehicle, axle_travel, exit_time, step_count
+from ._vehicle import MovingForce, MovingVehicle, exit_time, step_count
 
 
 def _block_diag(mats):
@@ -592,7 +592,7 @@ def simulate(
     n_steps = step_count(float(duration), float(dt))
     if road is not None and v.is_concrete((road.x, [(mv.speed, mv.start, mv.acceleration, mv.vehicle.offsets())
                                                     for mv in moving])):
-        _check_road_covers(road, beam, moving, n_steps * float(dt))
+        check_road_covers(road, moving, n_steps * float(dt))
     dtype = _check_dtype(dtype)
     if checkpoint_every is not None:
         v.check_int("checkpoint_every", checkpoint_every, 0)
@@ -639,9 +639,13 @@ def _check_beam(beam: Beam) -> None:
     v.check_range("beam.stiffness_factors", beam.stiffness_factors, 0.0, 1.0, low_open=True)
 
 
-def _check_road_covers(road, beam, moving, t_end):
-    ranges = [axle_travel(float(mv.start), float(mv.speed), float(mv.acceleration),
-                          np.asarray(mv.vehicle.offsets(), float).tolist(), t_end) for mv in moving]
+def check_road_covers(road, moving, t_end: float) -> None:
+    """Raise ``ValueError`` unless the profile ``road`` covers every axle's travel over [0, ``t_end``] s.
+
+    ``moving``: the ``MovingVehicle`` s of the event. Public for packages built
+    on vbijax (``inverse`` checks its passes with it before tracing).
+    """
+    ranges = [mv.axle_range(t_end) for mv in moving]
     lo, hi = min(r[0] for r in ranges), max(r[1] for r in ranges)
     stations = np.asarray(road.x)  # NumPy: indexing a JAX array would stage an op inside jit
     r0, r1 = float(stations[0]), float(stations[-1])

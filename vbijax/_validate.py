@@ -73,6 +73,7 @@ def check_shape(name: str, value, shape: tuple) -> None:
 
 
 def check_int(name: str, value, minimum: int) -> int:
+    """``value`` as an ``int`` if it is an integer ≥ ``minimum``; else ``ValueError`` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise ValueError(f"{name}: must be an integer >= {minimum}, got {value!r}")
     if value < minimum:
@@ -93,7 +94,7 @@ def concrete_float(value) -> float | None:
 
 
 def require_x64(what: str) -> None:
-    """Refuse to compute silently in float32."""
+    """Raise ``ValueError`` (naming ``what``) unless JAX computes in float64: never silently in float32."""
     if not jax.config.jax_enable_x64:
         raise ValueError(
             f"{what}: vbijax computes in float64 and JAX is in float32 mode; enable float64 with "

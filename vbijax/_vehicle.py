@@ -333,6 +333,19 @@ class MovingVehicle:
     def __post_init__(self):
         v.validate_fields(self, {"speed": _pos, "start": v.check_finite, "acceleration": v.check_finite})
 
+    def exit_time(self, length: float) -> float:
+        """Time (s) at which its last axle leaves a span of ``length`` m (concrete fields only).
+
+        Raises ``ValueError`` when the vehicle stops before leaving.
+        """
+        return exit_time(float(length), float(self.start), float(self.speed), float(self.acceleration),
+                         np.asarray(self.vehicle.offsets(), float).tolist())
+
+    def axle_range(self, t_end: float) -> tuple[float, float]:
+        """Range of x (m) its axles cover over [0, ``t_end``] s: what a road profile must cover."""
+        return axle_travel(float(self.start), float(self.speed), float(self.acceleration),
+                           np.asarray(self.vehicle.offsets(), float).tolist(), float(t_end))
+
 
 # ---------------------------------------------------------------- kinematics
 # Plain numbers (no arrays, no tracing): shared by simulate, scenario files and

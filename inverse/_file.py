@@ -1,0 +1,125 @@
+"""Identification files: an identification's factors, interval and settings in an NPZ with JSON metadata.
+
+The container is vbijax's (``vbijax.save_archive`` / ``vbijax.load_archive``:
+atomic writes, no pickle, float64 and finite arrays); the format tag is
+``"vbijax.identification"``, version 1. Arrays: ``stiffness_factors``,
+``history``, ``element_centres`` and, when present, ``std``, ``lower``,
+``upper`` (n_elements,) and ``true_factors`` (n_elements,).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+import vbijax as vb
+
+from ._grid import ElementGrid
+
+FORMAT = "vbijax.identification"
+FORMAT_VERSION = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class IdentificationFile(ElementGrid):
+    """An identification read back from its file (what ``vbijax identify`` writes).
+
+    ``stiffness_factors`` (n_elements,) identified EI factors; ``std``,
+    ``lower``, ``upper`` (n_elements,) the interval of ``level`` (``None``
+    when run without uncertainty); ``true_factors`` (n_elements,) the
+    scenario's own damage when it had one (``None`` otherwise);
+    ``history`` (n_iter + 1,) objective per iteration; ``element_length`` m;
+    ``threshold`` the EI loss defining zones; ``metadata`` the rest
+    (objective, convergence, zones, scenario, data file, versions).
+    """
+
+    stiffness_factors: np.ndarray
+    std: np.ndarray | None
+    lower: np.ndarray | None
+    upper: np.ndarray | None
+    true_factors: np.ndarray | None
+    history: np.ndarray
+    level: float
+    threshold: float
+    element_length: float
+    metadata: dict
+
+    def zones(self) -> list:
+        """Damage zones ``[(start m, end m, peak loss)]`` as identified (at the file's ``threshold``)."""
+        return [tuple(z) for z in self.metadata["zones"]]
+
+
+def _arrays(identification, true_factors) -> dict:
+    f = np.asarray(identification.stiffness_factors, dtype=np.float64)
+    n = f.size
+    arrays = {"stiffness_factors": f, "history": np.asarray(identification.history, dtype=np.float64),
+              "element_centres": (np.arange(n) + 0.5) * float(identification.element_length)}
+    for name in ("std", "lower", "upper"):
+        value = getattr(identification, name)
+        if value is not None:
+            arrays[name] = np.asarray(value, dtype=np.float64)
+    if true_factors is not None:
+        t = np.asarray(true_factors, dtype=np.float64)
+        if t.shape != (n,):
+            raise ValueError(f"true_factors: must have shape ({n},), got {t.shape}")
+        arrays["true_factors"] = t
+    return arrays
+
+
+def save_identification(path, identification, scenario=None, *, true_factors=None, data_file=None,
+                        options: dict | None = None) -> Path:
+    """Write an ``inverse.Identification`` to ``path`` (``.npz``) with JSON metadata.
+
+    ``scenario``: the ``vbijax.Scenario`` of the model (stored in
+    full); ``true_factors`` (n_elements,): a known damage to compare with;
+    ``data_file``: the measurement file (its path and SHA-256 are stored);
+    ``options``: the identification settings (JSON). Returns the path.
+    """
+    arrays = _arrays(identification, true_factors)
+    data = None
+    if data_file is not None:
+        data = {"path": str(data_file), "sha256": hashlib.sha256(Path(data_file).read_bytes()).hexdigest()}
+    meta = {
+        "precision": "float64", "level": float(identification.level),
+        "threshold": float(identification.threshold), "element_length": float(identification.element_length),
+        "objective": float(identification.objective), "converged": bool(identification.converged),
+        "n_iterations": int(identification.n_iterations), "elapsed": float(identification.elapsed),
+        "zones": [[float(a), float(b), float(c)] for a, b, c in identification.zones()],
+        "chi2_per_datum": [float(x) for x in identification.chi2_per_datum],
+        "vehicle_estimates": [{k: list(v) for k, v in est.items()} for est in identification.vehicle_estimates],
+        "scenario": None if scenario is None else scenario.config,
+        "scenario_source": None if scenario is None else scenario.source,
+        "data": data, "options": options or {}, "arrays": sorted(arrays),
+    }
+    return vb.save_archive(path, FORMAT, arrays, meta, format_version=FORMAT_VERSION)
+
+
+def _check_metadata(path, meta) -> None:
+    for key in ("level", "threshold", "element_length"):
+        value = meta.get(key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise vb.ResultFileError(f"{path}: metadata.{key}: must be a number > 0, got {value!r}")
+    if not isinstance(meta.get("zones"), list):
+        raise vb.ResultFileError(f"{path}: metadata.zones: must be a list, got {meta.get('zones')!r}")
+
+
+def load_identification(path) -> IdentificationFile:
+    """Read a file written by ``save_identification`` (no pickle; shapes and finiteness checked)."""
+    meta, stored = vb.load_archive(path, {FORMAT: FORMAT_VERSION})
+    for name in ("stiffness_factors", "history"):
+        if name not in stored:
+            raise vb.ResultFileError(f"{path}: {name}: missing array")
+    f = stored["stiffness_factors"]
+    if f.ndim != 1 or f.size < 1:
+        raise vb.ResultFileError(f"{path}: stiffness_factors: must be a non-empty 1-D array, got shape {f.shape}")
+    arrays = {"stiffness_factors": f, "history": stored["history"]}
+    for name in ("std", "lower", "upper", "true_factors"):
+        arrays[name] = stored.get(name)
+        if arrays[name] is not None and arrays[name].shape != f.shape:
+            raise vb.ResultFileError(f"{path}: {name}: expected shape {f.shape}, got {arrays[name].shape}")
+    _check_metadata(path, meta)
+    return IdentificationFile(**arrays, level=float(meta["level"]), threshold=float(meta["threshold"]),
+                              element_length=float(meta["element_length"]), metadata=meta)
