@@ -53,8 +53,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from vbijax._compile import jit
-from vbijax._io import ElementGrid
 
+from ._grid import ElementGrid
 from ._loss import objective_natural
 from ._optimise import Whitened, flatten, layout
 from ._parametrisation import Regularisation
@@ -68,19 +68,36 @@ def _weights(y, t):
     return t * jax.nn.softplus(y / t)
 
 
-def _log_posterior(problem, variables: dict, t):
-    """Log posterior at ``variables`` (damage as ``y`` of scale ``t``; road and vehicle whitened)."""
-    y = variables["damage"]
-    u = _weights(y, t)
-    a = u / (1.0 - problem.basis.lower)
-    # log |dw/dy| with w = c·tanh(u/c): log σ(y/t) + log sech²(u/c), log sech²(a) = 2(log 2 − a − log(1 + e^(−2a)))
-    log_jac = jnp.sum(jax.nn.log_sigmoid(y / t) + 2.0 * (math.log(2.0) - a - jnp.log1p(jnp.exp(-2.0 * a))))
-    return -objective_natural(problem, {**variables, "damage": u}) + log_jac
+def _log_sech2(a):
+    """``log sech²(a)`` for ``a ≥ 0``, written to stay finite: ``2(log 2 − a − log(1 + e^(−2a)))``."""
+    return 2.0 * (math.log(2.0) - a - jnp.log1p(jnp.exp(-2.0 * a)))
 
 
 def log_density(problem, params: dict):
-    """Unnormalised log posterior at the optimiser's free variables ``params`` (module docstring)."""
-    return _log_posterior(problem, params, problem.basis.sharpness)
+    """Unnormalised log posterior density of the natural unknowns ``params``.
+
+    ``params`` as ``Identification.params`` holds them: damage weights ``u``
+    (≥ 0), whitened road and vehicle variables; so that
+    ``log_density(result.problem, result.params)`` is the density at the
+    optimum. The priors are densities of the saturated weights
+    ``w = c·tanh(u/c)`` (the element losses for the per-element basis), so the
+    density of ``u`` is the objective's plus the log-Jacobian of ``u → w``:
+
+        log p(u) = −(½χ²(u) + R(u)) + Σ_k log sech²(u_k/c),   c = 1 − f_min.
+
+    Finite for every ``u ≥ 0``, the healthy bound included.
+    """
+    a = params["damage"] / (1.0 - problem.basis.lower)
+    return -objective_natural(problem, params) + jnp.sum(_log_sech2(a))
+
+
+def _log_posterior(problem, variables: dict, t):
+    """Log posterior at ``variables`` (damage as ``y`` of scale ``t``; road and vehicle whitened).
+
+    ``log_density`` of ``u = t·softplus(y/t)`` plus ``log|du/dy| = log σ(y/t)``.
+    """
+    y = variables["damage"]
+    return log_density(problem, {**variables, "damage": _weights(y, t)}) + jnp.sum(jax.nn.log_sigmoid(y / t))
 
 
 def _scaled_log_posterior(problem_and_scale, variables: dict):

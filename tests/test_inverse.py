@@ -196,6 +196,7 @@ def record(small_beam, vehicle):
                                          key=jax.random.PRNGKey(0), known_noise=True)
 
 
+@pytest.mark.slow
 def test_identify_bad_input(small_beam, vehicle, record):
     with pytest.raises(ValueError, match="measurements: zero passes"):
         inverse.identify(small_beam, vehicle, [])
@@ -217,18 +218,25 @@ def test_identify_bad_input(small_beam, vehicle, record):
 
 
 # --------------------------------------------------------------------------- gradients
-def test_objective_gradient_equals_central_differences(small_beam, vehicle, record):
-    # The objective is what the optimiser sees: ½χ² of the residuals plus the prior.
+@pytest.fixture(scope="module")
+def problem(small_beam, vehicle, record):
+    """One pass, four B-spline damage weights, the L2 prior: a small identification objective."""
     basis = inverse.DamageBasis.bsplines(small_beam, n_basis=4)
     info = inverse._loss.PassInfo(record.speed, 0, (0, 1), record.n_samples,
                                   (record.n_samples - 1) * record.dt)
-    p = inverse.Problem(beam=small_beam, vehicles=(vehicle,), road=None,
+    return inverse.Problem(beam=small_beam, vehicles=(vehicle,), road=None,
                         records=(jnp.asarray(record.vehicle_acceleration),),
                 sigmas=(jnp.asarray(record.noise),), basis=basis, vehicle_nominal=None, road_stations=None,
                 passes=(info,), groups=inverse._loss.pass_groups((info,), (vehicle,)),
                 misfit=inverse.Misfit("time"), regularisation=inverse.Regularisation(l2=1.0),
                 vehicle_estimate=None, road_estimate=None, dt=record.dt, n_modes=None,
                 integrator=vb.HHT(), contact=vb.LinearContact())
+
+
+@pytest.mark.slow
+def test_objective_gradient_equals_central_differences(problem):
+    # The objective is what the optimiser sees: ½χ² of the residuals plus the prior.
+    p, basis = problem, problem.basis
     z = basis.free(jnp.asarray([0.05, 0.1, 0.2, 0.02]))
     fun = jax.jit(lambda x: inverse.objective(p, {"damage": x}))
     g = np.asarray(jax.grad(lambda x: inverse.objective(p, {"damage": x}))(z))
@@ -239,8 +247,23 @@ def test_objective_gradient_equals_central_differences(small_beam, vehicle, reco
         assert_directional_derivative(g[i], fun, z, unit(z, i), 1e-3, what=i, scale=float(np.max(np.abs(g))))
 
 
+def test_log_density_takes_the_natural_unknowns(problem):
+    """log_density(problem, params) with params as Identification.params holds them (weights u ≥ 0):
+    −objective at the matching free point plus log|dw/du| = Σ log sech²(u/c), c = 1 − f_min."""
+    u = np.array([0.0, 0.1, 0.2, 0.02])  # the healthy bound included: finite there
+    c = 1.0 - problem.basis.lower
+    jac = float(np.sum(np.log(np.cosh(u / c) ** -2)))
+    free = problem.free_from_natural({"damage": jnp.asarray(u)})
+    expected = -float(inverse.objective(problem, free)) + jac
+    got = float(inverse.log_density(problem, {"damage": jnp.asarray(u)}))
+    assert got == pytest.approx(expected, rel=1e-12)
+    # The weights read as free variables would be another point: ~1e3 lower in log density here.
+    assert got - float(inverse.log_density(problem, problem.natural_from_free({"damage": jnp.asarray(u)}))) > 1.0
+
+
 # --------------------------------------------------------------------------- end to end
 # One identification (each costs ~30 s, mostly compilation): notebook 04 runs the plain path.
+@pytest.mark.slow
 def test_a_wrong_vehicle_mass_is_calibrated_and_the_zone_still_found(small_beam, vehicle):
     """Data from a finer beam (24 elements) than the one identified (12), 5 % noise, two passes,
     and a nominal body mass 8 % off, estimated jointly."""
@@ -275,6 +298,7 @@ def test_a_wrong_vehicle_mass_is_calibrated_and_the_zone_still_found(small_beam,
     assert all(0.8 < c < 1.5 for c in result.chi2_per_datum)
 
 
+@pytest.mark.slow
 def test_default_modes_fit_a_beam_with_fewer_free_dofs(vehicle):
     # 8 elements have 16 free DOFs, fewer than the default 24 modes: all of them are used.
     beam = vb.Beam.uniform(n_elements=8, **SMALL_BEAM)
@@ -327,6 +351,7 @@ def test_frozen_start_is_not_evaluated():
     assert len(_EVALUATIONS) == int(trace.iterations.sum()) + 2
 
 
+@pytest.mark.slow
 def test_inactive_starts_are_never_evaluated_and_the_active_one_runs_as_if_alone():
     _EVALUATIONS.clear()
     centre = jnp.asarray([3.0, -2.0])

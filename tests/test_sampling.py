@@ -38,6 +38,7 @@ def _identify(beam, vehicle, record, l1=0.0):
                             n_starts=1, refit=False, progress=False)
 
 
+@pytest.mark.slow
 def test_flat_likelihood_gives_back_the_prior(setup):
     beam, vehicle = setup
     m = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, noise=0.0)
@@ -69,12 +70,18 @@ def test_flat_likelihood_gives_back_the_prior(setup):
     assert post.samples.shape == (2, 300, 4) and post.road is None and post.vehicle is None
 
 
+@pytest.mark.slow
 def test_informative_data_agree_with_the_laplace_approximation(setup):
     beam, vehicle = setup
     factors = np.array([1.0, 0.7, 1.0, 1.0])
     record = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, factors=factors, noise=0.05,
                                            key=jax.random.PRNGKey(3), known_noise=True)
     result = _identify(beam, vehicle, record, l1=2.5)
+    # The obvious call evaluates the optimum: log_density takes the natural unknowns result.params holds.
+    u = np.asarray(result.params["damage"])
+    at_optimum = -float(inverse.objective(result.problem, result.problem.free_from_natural(result.params)))
+    jac = float(np.sum(np.log(np.cosh(u / (1.0 - result.problem.basis.lower)) ** -2)))
+    assert float(inverse.log_density(result.problem, result.params)) == pytest.approx(at_optimum + jac, rel=1e-12)
     post = inverse.sample_posterior(result, n_samples=300, n_warmup=100, progress=False)
     # The damaged element is many standard deviations from the bound: a near-Gaussian
     # posterior, whose mean and spread the Laplace approximation gives to first order.
@@ -91,6 +98,7 @@ def test_informative_data_agree_with_the_laplace_approximation(setup):
     np.testing.assert_allclose([band.min(), band.max()], [post.lower.min(), post.upper.max()])
 
 
+@pytest.mark.slow
 def test_sample_posterior_bad_input(setup):
     beam, vehicle = setup
     m = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, noise=0.0)
@@ -111,6 +119,7 @@ def test_sample_posterior_bad_input(setup):
         inverse.sample_posterior(with_unc, level=1.5)
 
 
+@pytest.mark.slow
 def test_preconditioner_undoes_the_kinks_of_the_default_prior(setup):
     from inverse._sampling import _preconditioner
 
@@ -159,6 +168,7 @@ def test_highest_density_interval_of_known_draws():
     np.testing.assert_array_less(np.abs(post.rhat - 1.0), 0.01)  # independent draws
 
 
+@pytest.mark.slow
 def test_draws_of_the_estimated_road_and_vehicle(setup):
     beam, vehicle = setup
     road = vb.iso8608(jax.random.PRNGKey(5), "A", length=beam.length + 14.0, start=-7.0)
