@@ -23,6 +23,7 @@ def _loss_factors(beam, veh, factors, contact=None):
     return jnp.sum(res.vehicle_acceleration**2) * 2e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("contact", [vb.LinearContact(), vb.SmoothContact()])
 def test_gradient_wrt_stiffness_factors(small_beam, hc_vehicle, contact):
     f0 = vb.zone_factors(small_beam, 8.0, 12.0, 0.2)
@@ -35,6 +36,7 @@ def test_gradient_wrt_stiffness_factors(small_beam, hc_vehicle, contact):
         assert_directional_derivative(g[i], fun, f0, unit(f0, i), 1e-3, what=i, scale=scale)
 
 
+@pytest.mark.slow
 def test_gradient_wrt_vehicle_parameters(small_beam, hc_vehicle):
     names = ("body_mass", "front_suspension_stiffness", "rear_tyre_stiffness", "pitch_inertia")
 
@@ -52,6 +54,7 @@ def test_gradient_wrt_vehicle_parameters(small_beam, hc_vehicle):
         assert_directional_derivative(g[k], lambda x, k=k: f({**p0, k: jnp.asarray(x)}), x0, 1.0, 1e-3 * x0, what=k)
 
 
+@pytest.mark.slow
 def test_gradient_wrt_speed(small_beam, hc_vehicle):
     def fun(speed):
         res = vb.simulate(small_beam, hc_vehicle, speed=speed, dt=2e-3, duration=2.5)
@@ -61,6 +64,7 @@ def test_gradient_wrt_speed(small_beam, hc_vehicle):
     assert_directional_derivative(g, jax.jit(fun), 12.0, 1.0, 1e-2)
 
 
+@pytest.mark.slow
 def test_vmap_over_damage_equals_loop(small_beam, hc_vehicle):
     keys = jax.random.split(jax.random.PRNGKey(0), 8)
     factors = jnp.stack([1 - 0.4 * jax.random.uniform(k, (12,)) for k in keys])
@@ -74,6 +78,7 @@ def test_vmap_over_damage_equals_loop(small_beam, hc_vehicle):
     np.testing.assert_allclose(batched, looped, rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(looped))))
 
 
+@pytest.mark.slow
 def test_vmap_over_speed_and_vehicle_mass(small_beam, hc_vehicle):
     import dataclasses
 
@@ -100,6 +105,7 @@ def test_second_call_does_not_retrace(small_beam, hc_vehicle):
     assert _run._cache_size() == before
 
 
+@pytest.mark.slow
 def test_top_level_calls_get_the_cpu_options_and_nested_calls_do_not(small_beam, hc_vehicle):
     # JAX refuses compiler options on a jit nested in a user's jit: the nested call must take the plain one.
     tuned, plain = _run.tuned._cache_size(), _run.plain._cache_size()
@@ -137,6 +143,7 @@ print("CHECKPOINT", auto_checkpoint(1000, 100))
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["fresh", "started", "user_flags", "opt_out"])
 def test_importing_vbijax_compiles_small_time_loops_as_single_kernels(case):
     import os
@@ -173,6 +180,7 @@ def _eigh_output_shapes(fun, *args):
     return [line for line in text.splitlines() if "eigh[" in line]
 
 
+@pytest.mark.slow
 def test_undamaged_modes_are_constants_of_a_concrete_beam_and_computed_when_traced(small_beam, hc_vehicle):
     # The subspace step (4 modes, 16 vectors) starts from the undamaged modes, an eigensolve of
     # all 24 free DOFs: a program that closes over the beam gets them as constants, one that
@@ -190,6 +198,7 @@ def test_undamaged_modes_are_constants_of_a_concrete_beam_and_computed_when_trac
     np.testing.assert_allclose(closed, traced, rtol=0, atol=1e-10 * float(jnp.max(jnp.abs(traced))))
 
 
+@pytest.mark.slow
 def test_gradient_wrt_flexural_rigidity_through_the_subspace_step(small_beam, hc_vehicle):
     # EI traced: the undamaged modes (subspace start, Rayleigh coefficients) are differentiated too.
     import dataclasses

@@ -289,6 +289,7 @@ def bad_results(draw):
     return entries, "metadata: not a JSON object"
 
 
+@pytest.mark.slow
 @settings(max_examples=80, **SETTINGS)
 @given(bad_results())
 def test_bad_result_files_are_refused(case):
@@ -393,6 +394,7 @@ def bad_sweeps(draw):
     return data, f"sweep.{key}"
 
 
+@pytest.mark.slow
 @settings(max_examples=20, **SETTINGS)  # each one parses the base scenario (JAX objects): keep it short
 @given(bad_sweeps())
 def test_bad_sweep_tables_name_the_key(case):

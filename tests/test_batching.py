@@ -32,6 +32,7 @@ def _close(a, b, rtol=1e-9):
     np.testing.assert_allclose(a, b, rtol=0, atol=rtol * np.abs(b).max())
 
 
+@pytest.mark.slow
 def test_vmap_in_groups_with_padding_equals_loop(case, monkeypatch):
     """5 scenarios in groups of 2 (the last padded): each as simulated alone; set-up and loop both batched."""
     from vbijax import _simulate
@@ -49,6 +50,7 @@ def test_vmap_in_groups_with_padding_equals_loop(case, monkeypatch):
         _close(batched[i], alone[i])
 
 
+@pytest.mark.slow
 def test_loop_runs_with_the_scenarios_last(case):
     """The compiled time loop of a vmap carries its state as (…, n_scenarios): the batching rule is used."""
     beam, veh, factors = case
@@ -60,6 +62,7 @@ def test_loop_runs_with_the_scenarios_last(case):
     assert not any(f"f64[5,4,{n_modes}]" in line for line in loops)
 
 
+@pytest.mark.slow
 def test_derivatives_under_vmap_are_those_of_each_scenario(case):
     beam, veh, factors = case
 
@@ -76,6 +79,7 @@ def test_derivatives_under_vmap_are_those_of_each_scenario(case):
     _close(jac[0], g[0], 1e-8)
 
 
+@pytest.mark.slow
 def test_nested_vmap_and_mapped_drive(case):
     beam, veh, factors = case
     nested = jax.vmap(jax.vmap(lambda f: _acc(beam, veh, f)))(factors[:4].reshape(2, 2, 12))
@@ -88,6 +92,7 @@ def test_nested_vmap_and_mapped_drive(case):
         _close(by_speed[i], run(speeds[i]))
 
 
+@pytest.mark.slow
 def test_only_the_points_mapped(case):
     """vmap over bridge_points alone: the loop state is not mapped, the point histories are; grad of it too."""
     beam, veh, factors = case
@@ -106,6 +111,7 @@ def test_only_the_points_mapped(case):
     _close(g, g_ref, 1e-8)
 
 
+@pytest.mark.slow
 def test_bridge_points_are_the_modal_fields(case):
     beam, veh, factors = case
     res = vb.simulate(beam.with_stiffness_factors(factors[0]), veh, speed=12.0, dt=2e-3, road=ROAD,

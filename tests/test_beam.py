@@ -79,6 +79,7 @@ def test_zone_factors_and_damage_lower_frequency(hc_beam):
     np.testing.assert_allclose(damaged.rayleigh_coefficients(), hc_beam.rayleigh_coefficients(), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_mode_shapes_are_mass_normalised(qc_beam):
     omega, phi = qc_beam.modes(6)
     m = qc_beam.mass_matrix()
@@ -89,6 +90,7 @@ def test_mode_shapes_are_mass_normalised(qc_beam):
     np.testing.assert_allclose(np.asarray(shape) / float(shape[5]), ref, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_subspace_modes_match_full_eigensolve(hc_beam):
     # One subspace step from the undamaged modes: Rayleigh–Ritz values are
     # upper bounds converging as (λ_i/λ_{p+1})²; measured ~1e-8 for 12 of 99 modes.
@@ -104,6 +106,7 @@ def test_subspace_modes_match_full_eigensolve(hc_beam):
         np.testing.assert_allclose(dots, 1.0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_block_elimination_equals_a_dense_solve_with_interior_support_spring_and_damage():
     # The subspace step's K X = M Φ₀ by elimination over node blocks: fixed end (two identity
     # rows), an interior rigid support, an elastic support inside an element, damaged EI.

@@ -3,12 +3,14 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import vbijax as vb
 
 from finite_differences import assert_directional_derivative
 
 
+@pytest.mark.slow
 def test_smooth_contact_equals_linear_when_wheel_never_lifts(hc_beam, hc_vehicle):
     road = vb.iso8608(jax.random.PRNGKey(3), "A", length=40.0, start=-10.0, patch_length=0.25)
     kw = dict(speed=10.0, dt=1e-3, road=road)
@@ -32,6 +34,7 @@ LIGHT_CAR = dict(body_mass=250.0, axle_mass=35.0, suspension_stiffness=2.0e4, ty
                  suspension_damping=1.0e3)
 
 
+@pytest.mark.slow
 def test_lift_off_over_a_bump(qc_beam):
     veh = vb.QuarterCar(**LIGHT_CAR)
     kw = dict(speed=20.0, dt=2e-4, road=_bump_profile())
@@ -51,6 +54,7 @@ def test_lift_off_over_a_bump(qc_beam):
     assert float(smooth.contact_residual.max()) < 1e-8
 
 
+@pytest.mark.slow
 def test_gradient_through_lift_off_is_finite(qc_beam):
     def loss(kt):
         veh = vb.QuarterCar(**{**LIGHT_CAR, "tyre_stiffness": kt})

@@ -7,6 +7,7 @@ import pytest
 import vbijax as vb
 
 
+@pytest.mark.slow
 def test_default_run_ends_when_last_axle_leaves(hc_beam, hc_vehicle):
     res = vb.simulate(hc_beam, hc_vehicle, speed=10.0, dt=1e-3)
     # (21.3 m + 6 m wheelbase) / 10 m/s = 2.73 s: 2731 samples.
@@ -17,6 +18,7 @@ def test_default_run_ends_when_last_axle_leaves(hc_beam, hc_vehicle):
     assert res.dof_names == ("bounce", "pitch", "front_axle", "rear_axle")
 
 
+@pytest.mark.slow
 def test_moving_forces_superpose(qc_beam):
     a = vb.MovingVehicle(vb.MovingForce(1e5), speed=10.0)
     b = vb.MovingVehicle(vb.MovingForce(5e4), speed=15.0, start=-5.0)
@@ -35,6 +37,7 @@ def test_constant_acceleration_kinematics(qc_beam):
     assert t[-1] == pytest.approx((-5 + np.sqrt(25 + 4 * 28)) / 2, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_vehicle_on_approach_does_not_load_the_bridge(qc_beam):
     res = vb.simulate(qc_beam, vb.QuarterCar(body_mass=1000.0, axle_mass=100.0, suspension_stiffness=4e4,
                                               tyre_stiffness=4e5), speed=10.0, approach_length=5.0)
@@ -43,6 +46,7 @@ def test_vehicle_on_approach_does_not_load_the_bridge(qc_beam):
     np.testing.assert_allclose(np.asarray(res.contact_force[off, 0]), float(res.static_load[0]), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_truck_on_continuous_beam(hc_vehicle):
     from test_vehicle import three_axle_truck
 

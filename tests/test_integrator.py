@@ -24,6 +24,7 @@ def _orders(beam, alpha, field, **kw):
     return np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("alpha", [-1.0 / 3.0, -0.15, 0.0])
 @pytest.mark.parametrize("field", ["vehicle_displacement", "modal_displacement", "vehicle_velocity"])
 def test_hht_second_order(qc_beam, alpha, field):
@@ -31,6 +32,7 @@ def test_hht_second_order(qc_beam, alpha, field):
     assert np.all((orders > 1.9) & (orders < 2.2)), orders
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("field", ["vehicle_acceleration", "modal_acceleration"])
 def test_equilibrium_acceleration_second_order(qc_beam, field):
     # M⁻¹(F − C v − K u) from second-order u, v and F.
@@ -38,6 +40,7 @@ def test_equilibrium_acceleration_second_order(qc_beam, field):
     assert np.all((orders > 1.9) & (orders < 2.2)), orders
 
 
+@pytest.mark.slow
 def test_algorithmic_acceleration_order(qc_beam):
     # Newmark's acceleration variable is second order; HHT's satisfies the
     # equation of motion at t_{n+1+α}, a lag of α·Δt, so it is first order
@@ -47,6 +50,7 @@ def test_algorithmic_acceleration_order(qc_beam):
     assert np.all(orders < 1.6), orders
 
 
+@pytest.mark.slow
 def test_acceleration_outputs_agree_for_newmark(qc_beam):
     a = _run(qc_beam, 0.0, 2e-3)
     b = _run(qc_beam, 0.0, 2e-3, acceleration_output="algorithmic")
@@ -60,6 +64,7 @@ def _modal_energy(res, beam):
     return 0.5 * np.sum(qd**2 + np.asarray(res.modal_stiffness) * q**2, axis=1)
 
 
+@pytest.mark.slow
 def test_energy_conserved_in_free_vibration_at_alpha_zero(qc_beam):
     # The force leaves the span at 2.5 s; afterwards the undamped beam vibrates freely.
     res = vb.simulate(qc_beam, vb.MovingForce(1e5), speed=10.0, dt=1e-3, integrator=vb.HHT(alpha=0.0), duration=4.0)
@@ -76,6 +81,7 @@ def test_hht_dissipates_energy_for_negative_alpha(qc_beam):
     assert e[-1] < (1 - 1e-5) * e[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integrator", [vb.HHT(alpha=-0.3), vb.HHT(), vb.Newmark()])
 def test_step_solves_the_coupled_alpha_equations(integrator):
     """One step from an arbitrary state against the HHT-α equations of the whole coupled system

@@ -42,12 +42,14 @@ def both():
     return res, ref
 
 
+@pytest.mark.slow
 def test_time_grid(both):
     res, ref = both
     assert ref["t"].shape == (801,)
     np.testing.assert_allclose(ref["t"], np.asarray(res.t), rtol=0, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_vehicle_acceleration_matches(both):
     res, ref = both
     assert ref["vehicle_acceleration"].shape == (801, 4)

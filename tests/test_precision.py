@@ -9,6 +9,7 @@ import vbijax as vb
 from vbijax._verify import _seed_road
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["quarter", "half"])
 def test_float32_within_one_percent_of_float64(case, qc_beam, hc_beam, hc_vehicle):
     if case == "quarter":

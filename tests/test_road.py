@@ -49,6 +49,7 @@ def test_moving_average_of_a_sinusoid_is_a_sinc():
     np.testing.assert_allclose(p.elevation[inner], expected[inner], atol=1e-6)
 
 
+@pytest.mark.slow
 def test_road_moves_the_vehicle(hc_beam, hc_vehicle):
     smooth = vb.simulate(hc_beam, hc_vehicle, speed=10.0)
     road = vb.iso8608(jax.random.PRNGKey(0), "A", length=40.0, start=-10.0)

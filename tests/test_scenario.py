@@ -92,6 +92,7 @@ def test_toml_writer_round_trips():
     assert tomllib.loads(toml_dumps(SMALL)) == SMALL
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.name)
 def test_every_example_loads(path):
     if path.name.startswith("sweep_"):

@@ -35,6 +35,7 @@ def _kw(setup):
                 outputs=("vehicle_acceleration", "midspan_acceleration", "contact_force"), progress=False)
 
 
+@pytest.mark.slow
 def test_sweep_matches_simulate(setup):
     beam, veh, factors, speeds, masses = setup
     out = vb.sweep(beam, veh, factors, **_kw(setup))
@@ -56,6 +57,7 @@ def test_sweep_matches_simulate(setup):
         assert np.all(np.isnan(out["vehicle_acceleration"][i, n:]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("contact", [vb.LinearContact(), vb.SmoothContact()])
 def test_shared_drive_sweep_matches_simulate(setup, contact):
     # One speed and one road: the chunk shares contact elements, shape functions and road.
@@ -74,6 +76,7 @@ def test_shared_drive_sweep_matches_simulate(setup, contact):
         np.testing.assert_allclose(out["bridge_displacement"][i], ref, rtol=0, atol=1e-9 * np.abs(ref).max())
 
 
+@pytest.mark.slow
 def test_vmapped_loop_for_large_bases_matches_simulate(setup, monkeypatch):
     # Above TRAILING_MAX_MODES the loop is vmapped (scenario axis first).
     from vbijax import _sweep
@@ -117,6 +120,7 @@ _CRASH = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_store_resumes_after_sigkill_bit_identical(setup, tmp_path):
     beam, veh, factors, speeds, masses = setup
     kw = {**_kw(setup), "chunk_size": 2}
@@ -162,6 +166,7 @@ _TWO_DEVICES = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_two_devices_identical_to_one(setup, tmp_path):
     beam, veh, factors, speeds, masses = setup
     np.savez(tmp_path / "in.npz", factors=factors, speeds=speeds, masses=masses)
@@ -195,6 +200,7 @@ _PROCESS = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_two_processes_share_a_store_identical_to_one(setup, tmp_path):
     # A multi-host job in miniature: two processes joined by jax.distributed on this machine,
     # each running its share of the chunks (0, 2 and 1) into one store.
@@ -238,6 +244,7 @@ _THREADS = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_parallel_chunks_identical_to_serial_and_never_wedge():
     # Chunks of 64 scenarios with 12 modes: the Rayleigh–Ritz step's batched Cholesky is big
     # enough that jaxlib splits it over XLA's thread pool, which can wedge when two chunks' set-ups
@@ -273,6 +280,7 @@ def test_bad_input(setup):
         vb.sweep(beam, veh, factors, acceleration_output="HHT", **kw)
 
 
+@pytest.mark.slow
 def test_gradient_memory_is_bounded_by_checkpointing():
     # 10⁴ steps of the seed half car with all 99 modes: reverse-mode
     # temporaries from XLA's compiled memory analysis.

@@ -103,6 +103,7 @@ def test_float32_is_refused(qc_beam):
         jax.config.update("jax_enable_x64", True)
 
 
+@pytest.mark.slow
 def test_constructors_accept_tracers(qc_beam):
     # The same constructors run under jit with abstract values: no check may fire.
     road = vb.iso8608(jax.random.PRNGKey(0), "A", length=30.0)
