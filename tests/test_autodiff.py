@@ -105,29 +105,14 @@ def test_second_call_does_not_retrace(small_beam, hc_vehicle):
     assert _run._cache_size() == before
 
 
-@pytest.mark.slow
-def test_top_level_calls_get_the_cpu_options_and_nested_calls_do_not(small_beam, hc_vehicle):
-    # JAX refuses compiler options on a jit nested in a user's jit: the nested call must take the plain one.
-    tuned, plain = _run.tuned._cache_size(), _run.plain._cache_size()
-    top = vb.simulate(small_beam, hc_vehicle, speed=11.0, dt=2e-3).vehicle_acceleration
-    assert (_run.tuned._cache_size(), _run.plain._cache_size()) == (tuned + 1, plain)
-    nested = jax.jit(lambda s: vb.simulate(small_beam, hc_vehicle, speed=s, dt=2e-3, duration=1.5).vehicle_acceleration)
-    got = nested(11.0)
-    assert _run.tuned._cache_size() == tuned + 1  # traced inside the caller's program, not compiled on its own
-    np.testing.assert_allclose(got, top[: got.shape[0]], rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(top))))
-
-
 _LOOP_KERNEL_SCRIPT = """
-import os, sys, warnings
+import os, sys
 import jax
 jax.config.update("jax_enable_x64", True)
 if sys.argv[1] == "started":
     jax.numpy.ones(1).block_until_ready()
-with warnings.catch_warnings(record=True) as caught:
-    warnings.simplefilter("always")
-    import vbijax as vb
+import vbijax as vb
 print("FLAGS", repr(os.environ.get("XLA_FLAGS", "")))
-print("WARNED", any("time loops" in str(w.message) for w in caught))
 beam = vb.Beam.uniform(length=20.0, E=2e11, I=0.05, mass_per_length=5000.0, n_elements=8)
 car = vb.QuarterCar(body_mass=10000.0, axle_mass=700.0, suspension_stiffness=6e5, tyre_stiffness=2e6)
 
@@ -135,9 +120,11 @@ def loss(f):
     res = vb.simulate(beam.with_stiffness_factors(f), car, speed=10.0, dt=2e-3, checkpoint_every=1)
     return jax.numpy.sum(res.vehicle_acceleration ** 2)
 
-text = jax.jit(jax.grad(loss), compiler_options=vb.CPU_COMPILER_OPTIONS).lower(jax.numpy.ones(8)).compile().as_text()
+# A plain jit, as a user writes it: the process's XLA options are all it gets.
+text = jax.jit(jax.grad(loss)).lower(jax.numpy.ones(8)).compile().as_text()
 # Forward and reverse time loops (their stacks have one row per step) as single-kernel calls.
 print("KERNELS", sum("xla_cpu_small_call" in line and "[1000," in line for line in text.splitlines()))
+print("YNN", any("ynn_fusion" in line for line in text.splitlines()))
 from vbijax._simulate import auto_checkpoint
 print("CHECKPOINT", auto_checkpoint(1000, 100))
 """
@@ -159,14 +146,17 @@ def test_importing_vbijax_compiles_small_time_loops_as_single_kernels(case):
                           timeout=240, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = dict(line.split(" ", 1) for line in proc.stdout.splitlines() if line.split(" ", 1)[0].isupper())
-    from vbijax._compile import SMALL_LOOP_FLAG
+    from vbijax._xla_flags import NO_YNN_FLAG, SMALL_LOOP_FLAG
 
     # Single kernels: reverse mode in √n blocks by default; on the thunk runtime, per step.
-    expected = {"fresh": (repr(SMALL_LOOP_FLAG), "False", "2", "32"),
-                "started": ("''", "True", "0", "1"),  # too late to change the flags: a warning, the thunk runtime
-                "user_flags": (repr(env.get("XLA_FLAGS")), "False", "0", "1"),  # the user's backend options stay
-                "opt_out": ("''", "False", "0", "1")}[case]
-    assert (out["FLAGS"], out["WARNED"], out["KERNELS"], out["CHECKPOINT"]) == expected
+    ours = f"{SMALL_LOOP_FLAG} {NO_YNN_FLAG}"
+    expected = {"fresh": (repr(ours), "2", "32", "False"),
+                # Too late: the backend read XLA_FLAGS before vbijax set them (the documented import order).
+                "started": (repr(ours), "0", "32", "True"),
+                # The user's backend options stay; the YNNPACK option is still added.
+                "user_flags": (repr(f"{env.get('XLA_FLAGS')} {NO_YNN_FLAG}"), "0", "1", "False"),
+                "opt_out": ("''", "0", "1", "True")}[case]
+    assert (out["FLAGS"], out["KERNELS"], out["CHECKPOINT"], out["YNN"]) == expected
 
 
 def dataclasses_replace_mass(veh, m):

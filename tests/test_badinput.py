@@ -22,7 +22,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_io import small_run
-from test_scenario import SMALL, toml_dumps
+import tomli_w
+from test_scenario import SMALL
 
 import vbijax as vb
 from vbijax import _scenario as sc
@@ -178,7 +179,7 @@ def test_bad_scenario_files_through_the_cli(case):
     data, key = case
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "case.toml"
-        path.write_text(toml_dumps(data))
+        path.write_text(tomli_w.dumps(data))
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
             rc = main(["simulate", str(path), "-o", str(Path(tmp) / "out.npz")])

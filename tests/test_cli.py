@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from test_io import small_run
-from test_scenario import small, toml_dumps
+import tomli_w
+from test_scenario import small
 
-import inverse
 import vbijax as vb
 from vbijax._cli import _parser, main
 
@@ -28,7 +28,7 @@ def run_cli(argv, capsys):
 @pytest.fixture()
 def case(tmp_path):
     path = tmp_path / "case.toml"
-    path.write_text(toml_dumps(small(outputs={"points": [6.25, 12.5], "csv": True})))
+    path.write_text(tomli_w.dumps(small(outputs={"points": [6.25, 12.5], "csv": True})))
     return path
 
 
@@ -85,7 +85,7 @@ def test_plot_every_kind(tmp_path, capsys, kind):
 
 def _bad(tmp_path, name, data):
     path = tmp_path / name
-    path.write_text(toml_dumps(data))
+    path.write_text(tomli_w.dumps(data))
     return path
 
 

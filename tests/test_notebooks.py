@@ -1,5 +1,6 @@
 """Every notebook in notebooks/ is stored without outputs and executes without error."""
 
+import re
 import sys
 import time
 from pathlib import Path
@@ -11,9 +12,11 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 
 
-def test_the_notebooks_exist():
-    names = [p.name for p in NOTEBOOKS]
-    assert "01_quarter_car_verification.ipynb" in names and "02_half_car_class_a.ipynb" in names
+def test_the_documentation_renders_every_notebook():
+    """The docs' navigation (mkdocs.yml) lists exactly the notebooks of notebooks/, each of which exists."""
+    nav = (Path(__file__).parent.parent / "mkdocs.yml").read_text()
+    listed = sorted(re.findall(r"notebooks/([\w.-]+\.ipynb)", nav))
+    assert listed == [p.name for p in NOTEBOOKS] and len(listed) >= 4
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)

@@ -155,11 +155,19 @@ def test_summary_and_bad_arguments():
 
 
 def test_every_figure_saves(tmp_path):
+    """Each figure written to PNG reads back at its size in pixels, with lines drawn on it."""
+    import matplotlib.image
+
     res = synthetic()
     for name, fn in _plot.FIGURES.items():
         fig = fn(res)
         fig.savefig(tmp_path / f"{name}.png", dpi=40)
-        assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        image = matplotlib.image.imread(tmp_path / f"{name}.png")
+        width, height = fig.get_size_inches() * 40
+        assert image.shape[:2] == (round(height), round(width)), name
+        # Not a blank canvas: dark pixels (axes, lines, text) cover a visible share of it.
+        dark = np.mean(image[..., :3].mean(axis=-1) < 0.5)
+        assert 0.005 < dark < 0.5, (name, dark)
 
 
 def synthetic_sweep():

@@ -5,7 +5,8 @@ import dataclasses
 import hashlib
 import json
 import math
-import tomllib
+
+import tomli_w
 from pathlib import Path
 
 import jax
@@ -56,31 +57,6 @@ def small(**changes):
     return data
 
 
-def toml_value(value) -> str:
-    """TOML text of a value (inline tables, quoted keys): what tomllib reads back as ``value``."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)  # a JSON string of printable ASCII is a TOML basic string
-    if isinstance(value, list):
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{json.dumps(k)} = {toml_value(v)}" for k, v in value.items()) + "}"
-    raise TypeError(type(value))
-
-
-def toml_dumps(data: dict) -> str:
-    return "".join(f"{json.dumps(k)} = {toml_value(v)}\n" for k, v in data.items())
-
-
 def error_of(data, **kw) -> sc.ScenarioError:
     with pytest.raises(sc.ScenarioError) as info:
         vb.parse_scenario(data, **kw)
@@ -88,10 +64,6 @@ def error_of(data, **kw) -> sc.ScenarioError:
 
 
 # --------------------------------------------------------------------------- examples and round trips
-def test_toml_writer_round_trips():
-    assert tomllib.loads(toml_dumps(SMALL)) == SMALL
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.toml")), ids=lambda p: p.name)
 def test_every_example_loads(path):
@@ -345,7 +317,7 @@ def test_no_code_is_evaluated(tmp_path):
     marker = tmp_path / "MARKER"
     payload = f"__import__('pathlib').Path({str(marker)!r}).touch()"
     path = tmp_path / "evil.toml"
-    path.write_text(toml_dumps(small(**{"beam.length": payload})))
+    path.write_text(tomli_w.dumps(small(**{"beam.length": payload})))
     with pytest.raises(sc.ScenarioError, match=r"beam.length: must be a number \(m\) > 0, got a string"):
         vb.load_scenario(path)
     assert not marker.exists()
@@ -364,7 +336,7 @@ def test_load_scenario_file_errors(tmp_path):
     bad.write_bytes(b"title = '\xff\xfe'\n")
     with pytest.raises(sc.ScenarioError, match="bad.toml: not a UTF-8 text file"):
         vb.load_scenario(bad)
-    bad.write_text(toml_dumps(small(**{"vehicle.body_mass": 0})))
+    bad.write_text(tomli_w.dumps(small(**{"vehicle.body_mass": 0})))
     exc = pytest.raises(sc.ScenarioError, vb.load_scenario, bad).value
     assert str(exc) == f"{bad}: vehicle.body_mass: must be > 0, got 0" and exc.key == "vehicle.body_mass"
 
@@ -373,7 +345,7 @@ def _profile_scenario(tmp_path, text, name="road.csv", **road):
     (tmp_path / name).write_text(text) if isinstance(text, str) else (tmp_path / name).write_bytes(text)
     data = small(road={"type": "profile", "file": name, **road})
     path = tmp_path / "case.toml"
-    path.write_text(toml_dumps(data))
+    path.write_text(tomli_w.dumps(data))
     return path
 
 
@@ -421,7 +393,7 @@ def test_profile_file_errors(tmp_path, text, message):
 
 def test_profile_file_missing_names_the_path(tmp_path):
     path = tmp_path / "case.toml"
-    path.write_text(toml_dumps(small(road={"type": "profile", "file": "sub/none.csv"})))
+    path.write_text(tomli_w.dumps(small(road={"type": "profile", "file": "sub/none.csv"})))
     with pytest.raises(sc.ScenarioError, match=f"road.file: no such file: {tmp_path / 'sub' / 'none.csv'}"):
         vb.load_scenario(path)
 
