@@ -55,8 +55,6 @@ def main(argv=None):
     road = _seed_road(jax.random.PRNGKey(0))
     factors = 1.0 - 0.3 * jax.random.uniform(jax.random.PRNGKey(1), (args.batch, beam.n_elements))
     rows = []
-    # What vbijax's own entry points use; a jit of the caller's needs them passed (see vbijax._compile).
-    opts = vb.CPU_COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
 
     def crossing(f, n_modes):
         # Midspan computed inside the time loop (bridge_points), as vb.sweep does: no modal histories kept.
@@ -67,11 +65,11 @@ def main(argv=None):
     for n_modes in (None, 12):
         label = "all 99 modes" if n_modes is None else f"{n_modes} modes"
         t0 = time.perf_counter()
-        single = jax.jit(lambda f: crossing(f, n_modes), compiler_options=opts)
+        single = jax.jit(lambda f: crossing(f, n_modes))
         jax.block_until_ready(single(factors[0]))
         compile_s = time.perf_counter() - t0
         warm = best_of(lambda: single(factors[1]), 5 * args.repeat)
-        batched = jax.jit(jax.vmap(lambda f: crossing(f, n_modes)), compiler_options=opts)
+        batched = jax.jit(jax.vmap(lambda f: crossing(f, n_modes)))
         jax.block_until_ready(batched(factors))
         t_vmap = best_of(lambda: batched(factors), args.repeat)
         kw = dict(speed=10.0, dt=1e-3, road=road, n_modes=n_modes, chunk_size=args.chunk, progress=False,
@@ -83,8 +81,8 @@ def main(argv=None):
             a, _ = crossing(f, n_modes)
             return jnp.sum(a[:, :2] ** 2)
 
-        fwd = jax.jit(loss, compiler_options=opts)
-        grad = jax.jit(jax.grad(loss), compiler_options=opts)
+        fwd = jax.jit(loss)
+        grad = jax.jit(jax.grad(loss))
         jax.block_until_ready(fwd(factors[0]))
         jax.block_until_ready(grad(factors[0]))
         ratio = best_of(lambda: grad(factors[2]), 10 * args.repeat) / best_of(lambda: fwd(factors[2]), 10 * args.repeat)

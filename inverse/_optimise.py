@@ -7,8 +7,8 @@ tqdm progress bar. Inside the step the starts are mapped with
 ``while_loop``, and a batched ``while_loop`` runs every start for as many
 trials as the slowest one needs (each trial a full simulation). With a
 large body (three 2 700-step passes) it wedged the XLA CPU runtime of JAX
-0.10 under XLA's default CPU options; with vbijax's
-(``vbijax.CPU_COMPILER_OPTIONS``) it runs, but the vehicle-off
+0.10 under XLA's default CPU options; with the options importing
+vbijax sets (YNNPACK fusions off) it runs, but the vehicle-off
 benchmark took 183 s against 84 s mapped. The final objective values are
 those L-BFGS's line search computed at the final points (Adam's are evaluated
 with ``vmap``). A start stops when its objective decreased by
@@ -40,7 +40,6 @@ import numpy as np
 import optax
 from tqdm.auto import tqdm
 
-from vbijax._compile import jit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,7 +92,7 @@ class Optimizer:
                            linesearch=optax.scale_by_zoom_linesearch(self.max_linesearch_steps))
 
 
-@partial(jit, static_argnames=("fun", "settings"))
+@partial(jax.jit, static_argnames=("fun", "settings"))
 def _init(problem, params, *, fun, settings: Optimizer):
     del problem, fun
     state = jax.vmap(settings.transformation().init)(params)
@@ -103,7 +102,7 @@ def _init(problem, params, *, fun, settings: Optimizer):
     return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=a.dtype), state)
 
 
-@partial(jit, static_argnames=("fun", "settings"))
+@partial(jax.jit, static_argnames=("fun", "settings"))
 def _step(problem, params, state, done, last, *, fun, settings: Optimizer):
     """One iteration of every start: returns (params, state, objective at the input params).
 
@@ -131,7 +130,7 @@ def _step(problem, params, state, done, last, *, fun, settings: Optimizer):
     return jax.lax.map(lambda a: frozen_or_step(*a), (params, state, done, last))
 
 
-@partial(jit, static_argnames=("fun",))
+@partial(jax.jit, static_argnames=("fun",))
 def _values(problem, params, *, fun):
     return jax.vmap(partial(fun, problem))(params)
 

@@ -52,7 +52,6 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from vbijax._compile import jit
 
 from ._grid import ElementGrid
 from ._loss import objective_natural
@@ -119,7 +118,7 @@ def _nuts(w: Whitened, step_size, max_doublings: int):
                          max_num_doublings=max_doublings)
 
 
-@partial(jit, static_argnames=("max_doublings",))
+@partial(jax.jit, static_argnames=("max_doublings",))
 def _warmup(w: Whitened, state, da_state, keys, *, max_doublings: int):
     from blackjax.adaptation.step_size import dual_averaging_adaptation
 
@@ -136,7 +135,7 @@ def _warmup(w: Whitened, state, da_state, keys, *, max_doublings: int):
     return state, da_state, div, n
 
 
-@partial(jit, static_argnames=("max_doublings",))
+@partial(jax.jit, static_argnames=("max_doublings",))
 def _sample(w: Whitened, state, step_size, keys, *, max_doublings: int):
     kernel = _nuts(w, step_size, max_doublings)
 
@@ -147,7 +146,7 @@ def _sample(w: Whitened, state, step_size, keys, *, max_doublings: int):
     return jax.lax.scan(body, state, keys)
 
 
-@jit
+@jax.jit
 def _natural(w: Whitened, xis):
     """Factors (n, n_elements) and the natural nuisance unknowns of whitened samples ``xis`` (n, P)."""
     problem = w.problem[0]

@@ -30,7 +30,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vbijax._compile import jit
 
 from ._loss import Problem
 
@@ -39,7 +38,7 @@ def _keys(nat):
     return tuple(sorted(nat))
 
 
-@jit  # vbijax's compiler options (see vbijax._compile): warm 1.0 -> 0.28 s, first call 6.1 -> 4.7 s
+@jax.jit
 def _linearise(problem: Problem, nat: dict):
     def flat(n):
         return jnp.concatenate([b.ravel() for b in problem.residual_blocks(n)])

@@ -6,7 +6,7 @@ mass, quarter car, half car, generic linear), roads (smooth, profile, ISO
 integration in one differentiable, vmappable ``lax.scan``.
 """
 
-from ._compile import CPU_COMPILER_OPTIONS  # first: sets XLA_FLAGS before anything starts JAX's backend
+from . import _xla_flags  # noqa: F401  first: adds XLA's options before anything starts JAX's backend
 from ._beam import Beam, Support, zone_factors  # noqa: I001
 from ._contact import LinearContact, SmoothContact
 from ._integrator import HHT, Newmark
@@ -19,7 +19,7 @@ from ._vehicle import HalfCar, LinearVehicle, MovingForce, MovingVehicle, Quarte
 __version__ = "0.1.0"
 
 __all__ = [
-    "Beam", "Support", "zone_factors", "CPU_COMPILER_OPTIONS", "LinearContact", "SmoothContact", "HHT", "Newmark",
+    "Beam", "Support", "zone_factors", "LinearContact", "SmoothContact", "HHT", "Newmark",
     "ISO8608_GD",
     "Profile", "iso8608", "Result", "simulate", "amplitude_spectrum", "spectral_peak", "HalfCar",
     "LinearVehicle", "MovingForce", "MovingVehicle", "QuarterCar", "SprungMass", "__version__",

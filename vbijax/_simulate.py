@@ -23,7 +23,7 @@ import numpy as np
 from . import _validate as v
 from ._batching import split_leading, vmap_batch_last, vmap_in_chunks
 from ._beam import Beam, hermite, interpolate, locate, undamaged_eigen
-from ._compile import jit, small_loops
+from ._xla_flags import small_loops
 from ._contact import LinearContact, solve_axle_forces
 from ._integrator import HHT, _AlphaMethod, equilibrium_acceleration
 from ._road import Profile
@@ -94,7 +94,7 @@ class CoupledSystem:
         if idx.ndim == 2 and small_loops():
             # An element's four DOFs are consecutive rows: one slice per axle (m, 4, n, *batch). Its
             # transpose is a slice update, where a gather's is a scatter, which keeps the reverse
-            # loop out of the single-kernel compilation (vbijax._compile): gradient with per-step
+            # loop out of the single-kernel compilation (vbijax._xla_flags): gradient with per-step
             # checkpoints 6.7 -> 3.7 ms. (On the thunk runtime the gather below is the faster.)
             rows = jnp.stack([jax.lax.dynamic_slice_in_dim(self.mode_shapes, 2 * elem[a], 4, axis=0)
                               for a in range(elem.shape[0])])
@@ -400,7 +400,7 @@ CARRY_BUDGET = 64 * 2**20
 def auto_checkpoint(n_steps: int, carry_bytes: int = 0) -> int:
     """Default checkpointing of the time loop for ``n_steps`` steps of a
     ``carry_bytes`` state: blocks of √n steps (O(√n) states) where the loops
-    run as single kernels (``vbijax._compile.small_loops``: CPU), else 1
+    run as single kernels (``vbijax._xla_flags.small_loops``: CPU), else 1
     (every step's state kept, its internals recomputed in the reverse pass)
     while the states fit in ``CARRY_BUDGET``, and √n blocks beyond.
 
@@ -460,7 +460,7 @@ def check_acceleration_output(value) -> str:
     return value
 
 
-@partial(jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
+@partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
                                    "acceleration_output"))
 def _run(beam, moving, road, contact, dt, gravity, undamaged, points, *, integrator, n_steps, n_modes, dtype=None,
          checkpoint_every=None, acceleration_output="equilibrium") -> Result:
