@@ -78,10 +78,10 @@ def test_shared_drive_sweep_matches_simulate(setup, contact):
 
 @pytest.mark.slow
 def test_vmapped_loop_for_large_bases_matches_simulate(setup, monkeypatch):
-    # Above TRAILING_MAX_MODES the loop is vmapped (scenario axis first).
-    from vbijax import _sweep
+    # Above TRAILING_MAX_MODES simulate's loop is vmapped (scenario axis first).
+    from vbijax import _simulate
 
-    monkeypatch.setattr(_sweep, "TRAILING_MAX_MODES", 4)
+    monkeypatch.setattr(_simulate, "TRAILING_MAX_MODES", 4)
     beam, veh, factors, _, _ = setup
     road = ROAD.sample(jax.random.PRNGKey(4))
     out = vb.sweep(beam, veh, factors[:3], speed=10.0, dt=2e-3, road=road, n_modes=9, chunk_size=2,
@@ -227,34 +227,6 @@ def test_two_processes_share_a_store_identical_to_one(setup, tmp_path):
         np.testing.assert_array_equal(two[name], one[name])  # the same program on the same device kind
 
 
-_THREADS = textwrap.dedent("""
-    import jax, sys
-    jax.config.update("jax_enable_x64", True)
-    import numpy as np
-    import vbijax as vb
-    sys.path.insert(0, {tests!r})
-    from test_sweep import SMALL, HC_VEHICLE
-    beam = vb.Beam.uniform(**{{**SMALL, "n_elements": 24}})
-    factors = np.asarray(1 - 0.3 * jax.random.uniform(jax.random.PRNGKey(2), (256, 24)))
-    kw = dict(speed=12.0, dt=4e-3, n_modes=12, chunk_size=64, progress=False,
-              outputs=("vehicle_acceleration", "midspan_acceleration"))
-    out = {{w: vb.sweep(beam, vb.HalfCar(**HC_VEHICLE), factors, workers=w, **kw) for w in (1, 2)}}
-    for name in kw["outputs"]:
-        assert np.array_equal(out[1][name], out[2][name], equal_nan=True), name
-""")
-
-
-@pytest.mark.slow
-def test_parallel_chunks_identical_to_serial_and_never_wedge():
-    # Chunks of 64 scenarios with 12 modes: the Rayleigh–Ritz step's batched Cholesky is big
-    # enough that jaxlib splits it over XLA's thread pool, which can wedge when two chunks' set-ups
-    # run at once (the waves of vb.sweep run them one by one). In a subprocess, so that a wedge
-    # fails the test instead of hanging the suite.
-    script = _THREADS.format(tests=str(Path(__file__).parent))
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=240)
-    assert proc.returncode == 0, proc.stderr
-
-
 def test_bad_input(setup):
     beam, veh, factors, speeds, masses = setup
     kw = dict(dt=2e-3, progress=False)
@@ -264,8 +236,6 @@ def test_bad_input(setup):
         vb.sweep(beam, veh, factors, vehicle_params={"body_mass": masses[:3]}, **kw)
     with pytest.raises(ValueError, match="chunk_size: must be an integer >= 1"):
         vb.sweep(beam, veh, factors, chunk_size=0, **kw)
-    with pytest.raises(ValueError, match="workers: must be an integer >= 1"):
-        vb.sweep(beam, veh, factors, workers=0, **kw)
     with pytest.raises(ValueError, match=r"stiffness_factors: must have shape \(n_scenarios, 12\)"):
         vb.sweep(beam, veh, factors[:, :5], **kw)
     with pytest.raises(ValueError, match="outputs: unknown channel 'velocity'"):
