@@ -1,4 +1,4 @@
-"""How much the seed benchmark's data can say about the damage: distances between damage fields.
+"""How much the identification benchmark's data can say about the damage: distances between damage fields.
 
 The identification benchmark (``identify.py``) fits a 30 % EI loss over
 10.0–12.5 m from three noisy passes. This script asks what the data could

@@ -1,4 +1,4 @@
-"""Damage identification quality on the seed half-car bridge (the README's identification table).
+"""Damage identification quality on the verification half-car bridge (the README's identification table).
 
 Data come from a finer model than the one identified (100 elements and
 dt = 0.5 ms for the data, 50 elements and 1 ms for identification): three

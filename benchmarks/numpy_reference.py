@@ -1,6 +1,6 @@
 """Hand-coded NumPy reference VBI solver, written the way peer codes do it.
 
-The half car of the seed (Locke; Abuodeh & Redmond ch. 8) crossing the
+The half car of Locke (Abuodeh & Redmond, ch. 8) crossing the
 simply supported 21.3 m beam. Unlike vbijax (modal bridge, diagonal bridge
 block, an n_axles × n_axles contact solve per step) this code assembles the
 full coupled finite-element system in physical coordinates,
@@ -41,7 +41,7 @@ import time
 
 import numpy as np
 
-# Seed half-car case.
+# Verification half-car case.
 BEAM = {"length": 21.3, "E": 200e9, "I": 0.0842, "mass_per_length": 5600.0, "n_elements": 50,
         "damping_ratio": 0.03}
 HALF_CAR = {
@@ -122,7 +122,7 @@ def static_axle_loads(M, K, Lc, kt, g):
 # ---------------------------------------------------------------------------- solver
 def simulate_numpy(stiffness_factors, speed, dt, road_x, road_r, alpha=-0.41421, n_steps=None,
                    beam=None, vehicle=None, gravity=GRAVITY):
-    """One crossing of the seed half car, full coupled FE system solved densely per step.
+    """One crossing of the verification half car, full coupled FE system solved densely per step.
 
     ``stiffness_factors`` (n_elements,) EI multipliers; ``speed`` m/s; ``dt`` s;
     ``road_x``, ``road_r`` road stations (m) and elevations (m); ``alpha`` HHT

@@ -1,6 +1,6 @@
 """Where a sweep chunk's time goes: the per-scenario set-up against the time loop.
 
-Seed half car on the 50-element beam, class A road, dt = 1 ms, 12 modes,
+Verification half car on the 50-element beam, class A road, dt = 1 ms, 12 modes,
 2 731 samples. A chunk is one call of ``jax.jit(jax.vmap(simulate))`` (what
 ``vb.sweep`` runs). The set-up (modes, factorisation, start state, drive) is
 timed as the same program run for a single step; the loop as the difference

@@ -1,6 +1,6 @@
-"""Throughput of vbijax on the seed half-car case (issue: damage-scenario sweeps).
+"""Throughput of vbijax on the verification half-car case (issue: damage-scenario sweeps).
 
-Seed half car (Locke) on the 21.3 m, 50-element beam, ξ = 3 %, class A road,
+Verification half car (Locke) on the 21.3 m, 50-element beam, ξ = 3 %, class A road,
 Δt = 1 ms, 2 731 samples, float64, a batch of damage scenarios (random EI
 factors in [0.7, 1]). Prints a Markdown table:
 

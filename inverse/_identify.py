@@ -33,10 +33,10 @@ from ._uncertainty import gauss_newton, inverse_sqrt, laplace
 #: total-variation term that favours piecewise-constant fields (a zone is a run of equal losses),
 #: plus a sparsity weight of 50 per unit loss (an exponential prior, mean loss 2 %): with the road
 #: unknown, a 30 % loss over 2.5 m and a 9 % loss over the whole span fit the 0–8 Hz data of the
-#: seed benchmark equally well (½χ² 99.8 against 101.1, the road re-fitted to each), and without
+#: verification benchmark equally well (½χ² 99.8 against 101.1, the road re-fitted to each), and without
 #: it the L2 and TV terms prefer the uniform softening; with it the loss gathers at the zone
 #: (8.95–12.78 m, 21 %, in the benchmark; smooth-road and known-road cases unchanged). The refit of
-#: ``identify`` then lifts the weight on the zone. On the seed half-car with one unknown per
+#: ``identify`` then lifts the weight on the zone. On the verification half-car with one unknown per
 #: element it fits three noisy passes to χ² ≈ 1.05–1.12 per datum, where ten quadratic B-splines
 #: leave χ² ≈ 7–26 (they cannot represent a 2.5 m zone).
 DEFAULT_REGULARISATION = Regularisation(l2=25.0, tv=20.0, l1=50.0)

@@ -9,7 +9,7 @@ trials as the slowest one needs (each trial a full simulation). With a
 large body (three 2 700-step passes) it wedged the XLA CPU runtime of JAX
 0.10 under XLA's default CPU options; with the options importing
 vbijax sets (YNNPACK fusions off) it runs, but the vehicle-off
-benchmark took 183 s against 84 s mapped. The final objective values are
+benchmark took twice as long as mapped. The final objective values are
 those L-BFGS's line search computed at the final points (Adam's are evaluated
 with ``vmap``). A start stops when its objective decreased by
 less than ``tol`` over the last ``patience`` iterations (or went non-finite,

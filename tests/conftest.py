@@ -7,7 +7,7 @@ import pytest  # noqa: E402
 
 import vbijax as vb  # noqa: E402
 
-# Seed cases (Abuodeh & Redmond; Yang, Lin & Yau 2004; Locke).
+# Verification cases (Abuodeh & Redmond; Yang, Lin & Yau 2004; Locke).
 QC_BEAM = dict(length=25.0, E=2.75e10, I=0.12, mass_per_length=4800.0, n_elements=50)
 HC_BEAM = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=50, damping_ratio=0.03)
 HC_VEHICLE = dict(

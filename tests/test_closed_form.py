@@ -30,7 +30,7 @@ def test_sprung_mass_matches_yang_closed_form(qc_beam):
 
 
 def test_full_model_close_to_yang_for_seed_vehicle(qc_beam):
-    # With all modes and the seed's 1 % mass ratio the closed form is an
+    # With all modes and Abuodeh & Redmond's 1 % mass ratio the closed form is an
     # approximation; its dominant spectral line must still agree.
     res = vb.simulate(qc_beam, vb.SprungMass(1200.0, 5e5), speed=10.0, dt=1e-3, integrator=vb.Newmark())
     t = np.asarray(res.t)

@@ -271,7 +271,7 @@ def test_a_wrong_vehicle_mass_is_calibrated_and_the_zone_still_found(small_beam,
     le = small_beam.length / 12
     truth = vb.zone_factors(fine, start=5 * le, end=7 * le, loss=0.3)
     keys = jax.random.split(jax.random.PRNGKey(8), 2)
-    # dt = 2 ms for data and model: half the steps of the seed's 1 ms, same physics below ~50 Hz.
+    # dt = 2 ms for data and model: half the steps of Abuodeh & Redmond's 1 ms, same physics below ~50 Hz.
     data = [inverse.synthetic_measurement(fine, vehicle, s, 2e-3, factors=truth, noise=0.05, key=k)
             for s, k in zip((8.0, 12.0), keys)]
     nominal = dataclasses.replace(vehicle, body_mass=vehicle.body_mass * 1.08)  # known to ±10 %

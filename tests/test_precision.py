@@ -1,4 +1,4 @@
-"""float32 time stepping stays within 1 % of float64 on the seed's two cases."""
+"""float32 time stepping stays within 1 % of float64 on Abuodeh & Redmond's two cases."""
 
 import jax
 import jax.numpy as jnp

@@ -1,4 +1,4 @@
-"""Scenario files: schema, key-path errors, defaults, profile files, the seed's examples."""
+"""Scenario files: schema, key-path errors, defaults, profile files, Abuodeh & Redmond's examples."""
 
 import copy
 import dataclasses

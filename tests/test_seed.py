@@ -1,4 +1,4 @@
-"""The seed's quarter-car verification case and the VBI-2D peer-code reference."""
+"""Abuodeh & Redmond's quarter-car verification case and the VBI-2D peer-code reference."""
 
 import numpy as np
 import pytest

@@ -252,7 +252,7 @@ def test_bad_input(setup):
 
 @pytest.mark.slow
 def test_gradient_memory_is_bounded_by_checkpointing():
-    # 10⁴ steps of the seed half car with all 99 modes: reverse-mode
+    # 10⁴ steps of the verification half car with all 99 modes: reverse-mode
     # temporaries from XLA's compiled memory analysis.
     beam = vb.Beam.uniform(**{**SMALL, "n_elements": 50})
     veh = vb.HalfCar(**HC_VEHICLE)

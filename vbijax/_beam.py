@@ -136,7 +136,7 @@ class Beam:
     Fields (SI): ``length`` (m); ``flexural_rigidity`` EI per element
     (N·m², ``(n_elements,)``); ``mass_per_length`` per element (kg/m);
     ``damping_ratio`` ξ of the Rayleigh damping fitted to modes 1 and 2 of the
-    undamaged beam (seed eq. 8.3–8.4); ``stiffness_factors`` the damage, an EI
+    undamaged beam (Abuodeh & Redmond, eq. 8.3–8.4); ``stiffness_factors`` the damage, an EI
     multiplier in (0, 1] per element; ``supports`` a tuple of
     ``Support``. Static: ``n_elements`` and ``support_locations``, each
     support as (element, ξ) so that supports stay at the same fraction of the
@@ -317,8 +317,7 @@ class Beam:
         n_nodes = self.n_elements + 1
         x = _solve_node_blocks(diag, upper, y.reshape(n_nodes, 2, p)).reshape(self.n_dof, p)
         # Bathe's form of the projection: K X = M Φ₀, so Xᵀ K X = Xᵀ M Φ₀ without a product by K;
-        # M X by node blocks: with the products by Xᵀ, 5 ms of a 256-scenario chunk's set-up against
-        # 14 ms with the dense M.
+        # M X by node blocks, which costs a fraction of the product by the dense M.
         mass_blocks = _node_blocks(_element_mass(self.mass_per_length, self.element_length), np.ones(self.n_dof))
         mx = _mul_node_blocks(*mass_blocks, x.reshape(n_nodes, 2, p)).reshape(self.n_dof, p)
         omega2, coefficients = _rayleigh_ritz(x.T @ y, x.T @ mx, n)
@@ -338,7 +337,7 @@ class Beam:
         return interpolate(phi, jnp.atleast_1d(v.as_float(x)), self.length, self.n_elements)
 
     def rayleigh_coefficients(self):
-        """(α_R, β_R) from ξ and the undamaged ω₁, ω₂ (seed eq. 8.3–8.4).
+        """(α_R, β_R) from ξ and the undamaged ω₁, ω₂ (Abuodeh & Redmond, eq. 8.3–8.4).
 
         ``C = α_R M + β_R K``. The coefficients are a property of the material
         and stay those of the healthy beam when stiffness factors change.
@@ -372,8 +371,8 @@ def undamaged_eigen(beam: Beam):
     """The undamaged beam's ``(ω² (n_free,), Φ (n_dof, n_free))`` as constants, or ``None``.
 
     Every crossing needs them (the Rayleigh coefficients, and the start of
-    the subspace step): an eigensolve of all free DOFs, 1.2 ms of a warm
-    1.5 ms set-up of the seed half car. Where the beam's undamaged fields
+    the subspace step): an eigensolve of all free DOFs, most of a warm
+    crossing's set-up. Where the beam's undamaged fields
     are concrete numbers, even while a caller's ``jit`` traces, they are
     computed here once per distinct beam (a few kept) and enter the
     caller's compiled program as constants (vbijax's own top-level jits take
@@ -388,8 +387,8 @@ def undamaged_eigen(beam: Beam):
     arrays = [np.asarray(leaf) for leaf in leaves]
     key = (treedef, tuple((a.dtype.str, a.shape, a.tobytes()) for a in arrays))
     if key not in _UNDAMAGED_CACHE:
-        # Called as a compiled executable it runs now, also while a caller traces: under
-        # jax.ensure_compile_time_eval the same computation took 2.1 s op by op, compiled 0.4 s once.
+        # Called as a compiled executable it runs now, also while a caller traces, and fast:
+        # under jax.ensure_compile_time_eval it would run op by op.
         _UNDAMAGED_CACHE[key] = _undamaged_program.lower(undamaged).compile()(undamaged)
         while len(_UNDAMAGED_CACHE) > 8:
             _UNDAMAGED_CACHE.popitem(last=False)

@@ -73,8 +73,8 @@ _dpi = _option(int, lambda n: 10 <= n <= 1200, "must be an integer (dots per inc
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="vbijax", description="Differentiable vehicle–bridge interaction simulator.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    ver = sub.add_parser("verify", help="rerun the seed's quarter-car and half-car verification cases",
-                         description="Rerun the seed's two verification cases; write fig_8_4.png, fig_8_5.png "
+    ver = sub.add_parser("verify", help="rerun Abuodeh & Redmond's quarter-car and half-car verification cases",
+                         description="Rerun Abuodeh & Redmond's two verification cases; write fig_8_4.png, fig_8_5.png "
                                      "and verification.md (frequencies in Hz, DFT peaks in Hz and m/s²).")
     ver.add_argument("--out", type=Path, default=Path("verify_out"), help="output directory (default: verify_out)")
 

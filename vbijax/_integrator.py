@@ -1,7 +1,7 @@
 """Time integrators of the Newmark family for the coupled vehicle–bridge system.
 
 Hilber–Hughes–Taylor (1977) α-method, in the sign convention of Abaqus
-(seed eq. 8.1–8.2): with ``−1/2 ≤ α ≤ 0``, ``β = (1 − α)²/4``,
+(Abuodeh & Redmond, eq. 8.1–8.2): with ``−1/2 ≤ α ≤ 0``, ``β = (1 − α)²/4``,
 ``γ = 1/2 − α``, the equation of motion is enforced as
 
     M a₁ + (1 + α)(C v₁ + K u₁ − F₁) − α (C v₀ + K u₀ − F₀) = 0,
@@ -218,9 +218,9 @@ class HHT(_AlphaMethod):
     """Hilber–Hughes–Taylor α-method; ``alpha`` in [−1/2, 0].
 
     Default −0.41421: Abaqus "moderate dissipation" (β = 0.5, γ = 0.91421),
-    the seed's choice. Second-order accurate in displacement and velocity;
+    Abuodeh & Redmond's choice. Second-order accurate in displacement and velocity;
     Hilber et al. prove unconditional stability for α ∈ [−1/3, 0]. Abaqus
-    accepts down to −1/2, and so does this class, but the seed's default lies
+    accepts down to −1/2, and so does this class, but Abuodeh & Redmond's default lies
     outside the range analysed by Hilber et al. α = 0 is the trapezoidal rule.
     """
 

@@ -22,7 +22,7 @@ def _interactive() -> bool:
 
 
 def plot_verification(result, midspan: float, title: str = ""):
-    """Bridge midspan acceleration and vehicle body acceleration vs time (seed Fig. 8.4/8.5)."""
+    """Bridge midspan acceleration and vehicle body acceleration vs time (Abuodeh & Redmond's Fig. 8.4/8.5)."""
     plt = _plt()
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, constrained_layout=True)
     t = np.asarray(result.t)
@@ -110,7 +110,7 @@ def _spectrum_axes(ax, signal, dt, label, color, n_peaks, f_max, bridge_f, zero_
     from ._spectrum import amplitude_spectrum
 
     x = np.asarray(signal, float)
-    # Zero padding to the next power of two refines the frequency grid (as the seed does for the vehicle).
+    # Zero padding to the next power of two refines the frequency grid (as Abuodeh & Redmond do for the vehicle).
     n_fft = 1 << int(np.ceil(np.log2(max(x.size, 2)))) if zero_pad else x.size
     f, a = amplitude_spectrum(x, dt, n_fft=n_fft)
     keep = f <= f_max

@@ -105,7 +105,7 @@ def iso8608(
     ``band[0]`` to ``band[1]`` cycles/m in steps ``dn`` (default 1/length) and
     phases θ_i uniform on [0, 2π) drawn from the explicit ``jax.random`` key.
     ``gd`` overrides the class value ``G_d(n0)`` in m³ (default: the class
-    geometric mean, 16e-6 m³ for class A; the seed uses 32e-6, the class A
+    geometric mean, 16e-6 m³ for class A; Abuodeh & Redmond use 32e-6, the class A
     upper bound). Sampled every ``dx`` m over ``[start, start + length]``;
     ``patch_length`` applies a tyre-patch moving average. Returns a
     ``Profile``.

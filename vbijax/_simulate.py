@@ -94,8 +94,8 @@ class CoupledSystem:
         if idx.ndim == 2 and small_loops():
             # An element's four DOFs are consecutive rows: one slice per axle (m, 4, n, *batch). Its
             # transpose is a slice update, where a gather's is a scatter, which keeps the reverse
-            # loop out of the single-kernel compilation (vbijax._xla_flags): gradient with per-step
-            # checkpoints 6.7 -> 3.7 ms. (On the thunk runtime the gather below is the faster.)
+            # loop out of the single-kernel compilation (vbijax._xla_flags). On the thunk runtime
+            # the gather below is the faster.
             rows = jnp.stack([jax.lax.dynamic_slice_in_dim(self.mode_shapes, 2 * elem[a], 4, axis=0)
                               for a in range(elem.shape[0])])
         elif idx.ndim == 2:
@@ -380,16 +380,14 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
     return system, stepper, state0, rest, t, x, drive
 
 
-#: Largest modal basis whose time loop runs with the scenario axis last under ``vmap`` (and in
-#: ``vbijax.sweep``); with more modes the leading axis is as fast or faster (seed beam, all
-#: 99 modes: sweep 85 against 47 crossings/s; vmap in groups of 16, 285–325 against 259–305).
+#: Largest modal basis whose time loop runs with the scenario axis last under ``vmap`` (and so in
+#: ``vbijax.sweep``); with more modes the leading axis measured as fast or faster (CHANGELOG).
 TRAILING_MAX_MODES = 32
 
 
 #: Scenarios per group of a ``vmap`` of ``simulate`` (see ``vbijax._batching.vmap_in_chunks``):
-#: small enough that a group's set-up and time loop work in cache. Seed half car, 1024 scenarios,
-#: groups interleaved in one process: 12 modes 2257–2293 crossings/s in groups of 16, 2102–2175 of
-#: 32, 1693–1803 of 256, 1628 all at once; all 99 modes 290 of 16, 166 of 256, 140 at once.
+#: small enough that a group's set-up and time loop work in cache; 16 measured fastest of 16 to
+#: 1024 with 12 modes and with all modes of the verification half car (CHANGELOG).
 VMAP_GROUP = 16
 
 
@@ -404,10 +402,9 @@ def auto_checkpoint(n_steps: int, carry_bytes: int = 0) -> int:
     (every step's state kept, its internals recomputed in the reverse pass)
     while the states fit in ``CARRY_BUDGET``, and √n blocks beyond.
 
-    The faster scheme depends on the runtime (seed half car, 12 modes,
-    gradient over the 50 factors): as single kernels, blocks take 2.4 ms
-    against 3.7 ms per step; on XLA's thunk runtime, per step takes 9.1 ms
-    against 18.5 ms in blocks of 50.
+    The faster scheme depends on the runtime: as single kernels blocks are
+    faster than per-step checkpoints, on XLA's thunk runtime the reverse
+    (measured on the verification half car's gradient; CHANGELOG).
     """
     block = max(int(math.ceil(math.sqrt(n_steps))), 2)
     if small_loops() or n_steps * carry_bytes > CARRY_BUDGET:
@@ -424,9 +421,7 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
     step is rematerialised under ``jax.checkpoint`` in the reverse pass);
     ``b ≥ 2`` one state per block of b steps (each block recomputed, then
     stepped back: memory n/b + b states). ``None``: see
-    ``auto_checkpoint``. Seed half car, 12 modes, gradient over the 50
-    factors with the loops as single kernels (CPU): 2.5 ms storing
-    everything, 3.7 ms per step, 2.3–2.5 ms in blocks of 10–200 steps.
+    ``auto_checkpoint``.
     """
     n = jax.tree_util.tree_leaves(rest)[0].shape[0]
 
@@ -438,7 +433,7 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
     block = auto_checkpoint(n, carry_bytes) if checkpoint_every is None else int(checkpoint_every)
     if block == 1:
         # No optimisation barrier: the scan's loop boundary already keeps XLA from merging the
-        # recomputation with the forward step (measured: the barrier makes the gradient ~15 % slower).
+        # recomputation with the forward step, and the barrier slows the gradient.
         _, hist = jax.lax.scan(jax.checkpoint(body, prevent_cse=False), state0, rest)
     elif block <= 0 or block >= n:
         _, hist = jax.lax.scan(body, state0, rest)
@@ -539,7 +534,7 @@ def simulate(
     ``n_modes`` truncates the bridge modal basis (default: all modes, exact).
     ``gravity`` m/s². ``dtype``: ``None`` (float64) or ``jnp.float32`` to run
     the time loop in float32 (set-up still in float64; within 1 % of float64
-    on the seed cases, see ``tests/test_precision.py``).
+    on the verification cases, see ``tests/test_precision.py``).
     ``checkpoint_every``: what reverse mode stores, see
     ``vbijax._simulate.integrate``: ``0`` everything, ``1`` each step's
     state (the default while those fit in 64 MiB), ``b`` one state per

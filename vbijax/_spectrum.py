@@ -1,4 +1,4 @@
-"""One-sided amplitude spectra as the seed reports them (|X|/N)."""
+"""One-sided amplitude spectra as Abuodeh & Redmond report them (|X|/N)."""
 
 from __future__ import annotations
 

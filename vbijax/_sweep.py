@@ -78,9 +78,8 @@ class Program(NamedTuple):
     ``speed`` (m/s) the chunk's one speed, and ``vehicle`` the vehicle when
     it is hashable (plain-number fields), as compile-time constants: XLA
     then folds the vehicle's coefficients (zeros of its matrices, its
-    inverse products) into the time step, which measured 1.2–1.5× faster on
-    the seed half car than the same numbers passed as arguments. The rest as
-    in ``vbijax.simulate``.
+    inverse products) into the time step, which is faster than the same
+    numbers passed as arguments. The rest as in ``vbijax.simulate``.
     """
 
     outputs: tuple
@@ -397,13 +396,10 @@ def _drive_chunks(run, n_chunks: int, n: int, chunk: int, n_samples, store_path,
     """Run this process's chunks not yet in the store, in order; their outputs in memory or the store.
 
     Returns ``{channel: (n, n_t, …)}`` without a store (else empty: the
-    chunks are in the store). One chunk at a time: on the 2-core development
-    machine a chunk's program keeps both cores busy (process CPU time / wall
-    time 1.97), and two chunks from two threads measured no faster (seed half
-    car, 12 modes: 1150–1600 against 1330–1740 crossings/s); what made them
-    safe to run at once (the Rayleigh–Ritz solves one scenario at a time,
-    away from jaxlib's batched LAPACK, which can wedge when two programs use
-    it at once) cost 45 % of a chunk's time.
+    chunks are in the store). One chunk at a time: a chunk's program already
+    keeps the cores busy, two chunks from two threads measured no faster,
+    and two programs may not overlap safely (jaxlib's batched LAPACK solves of
+    the modal set-up can wait on each other forever; CHANGELOG).
     """
     n_proc, proc = jax.process_count(), jax.process_index()
     mine = [i for i in range(n_chunks) if i % n_proc == proc]
@@ -439,9 +435,8 @@ def _buffer(shape, dtype=np.float64):
     NumPy advises the kernel to back big arrays with transparent huge pages;
     where the kernel defragments on demand for such advice (THP
     ``defrag=madvise``, the default of many distributions), the first write
-    stalls in page compaction: measured 1.0 s to fill 89 MB against 0.04 s
-    without the advice on the development machine. A plain memory map gets
-    ordinary pages.
+    stalls in page compaction, many times longer than the write itself. A
+    plain memory map gets ordinary pages.
     """
     count = int(np.prod(shape))
     size = max(count * np.dtype(dtype).itemsize, 1)

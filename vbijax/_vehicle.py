@@ -249,7 +249,7 @@ class QuarterCar:
 
 @_register(static=())
 class HalfCar:
-    """Half car (bicycle model, seed Fig. 8.1): body bounce and pitch, front and rear axles.
+    """Half car (bicycle model, Abuodeh & Redmond's Fig. 8.1): body bounce and pitch, front and rear axles.
 
     DOFs ("bounce", "pitch", "front_axle", "rear_axle"); pitch positive when
     the front rises. ``front_distance`` a and ``rear_distance`` b (m) from the

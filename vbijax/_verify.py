@@ -1,9 +1,9 @@
-"""The seed's two verification cases (Abuodeh & Redmond, Sect. 8.3).
+"""Abuodeh & Redmond's two verification cases (Abuodeh & Redmond, Sect. 8.3).
 
 Quarter car (Yang, Lin & Yau 2004): L = 25 m, EI = 2.75e10·0.12 N·m²,
 4800 kg/m, no damping; sprung mass 1200 kg on 500 kN/m at 10 m/s; smooth.
 Half car (Locke): L = 21.3 m, E = 200 GPa, I = 0.0842 m⁴, 5600 kg/m, ξ = 3 %;
-the seed's vehicle at 10 m/s on an ISO 8608 class A road (G_d = 32e-6 m³,
+Abuodeh & Redmond's vehicle at 10 m/s on an ISO 8608 class A road (G_d = 32e-6 m³,
 0.001–10 cycles/m at Δn = 1/L). Both: 50 elements, HHT α = −0.41421,
 Δt = 1 ms.
 """
@@ -32,7 +32,7 @@ HALF_VEHICLE = dict(
     front_suspension_stiffness=727812.0, rear_suspension_stiffness=1969034.0,
     front_tyre_stiffness=1972900.0, rear_tyre_stiffness=4735000.0, front_distance=3.0, rear_distance=3.0,
 )
-#: Values the seed reports (Sect. 8.3).
+#: Values Abuodeh & Redmond report (Sect. 8.3).
 SEED = {
     "quarter": {"bridge_f1": 2.08, "vehicle_f": (3.25,), "veh_peak": (2.20, 0.0113), "bridge_peak": (1.99, 0.00880)},
     "half": {"bridge_f1": 6.00, "vehicle_f": (1.27, 2.17, 9.75, 15.4), "veh_peak": (3.66, 13.7),
@@ -116,7 +116,7 @@ def ensemble_rows(ens) -> list[str]:
 
 
 def table(cases, ensemble=None) -> str:
-    rows = ["| case | quantity | seed | vbijax |", "|---|---|---|---|"]
+    rows = ["| case | quantity | Abuodeh & Redmond | vbijax |", "|---|---|---|---|"]
     for c in cases:
         s = SEED[c.name]
         f_b = float(c.beam.natural_frequencies(1)[0])
@@ -149,10 +149,10 @@ def run(out: Path, progress=print) -> str:
     progress("half car over 32 road realisations (vmapped) ...")
     ens = half_car_ensemble(32)
     for case, fig_name in ((qc, "fig_8_4.png"), (hc, "fig_8_5.png")):
-        fig = plot_verification(case.result, case.midspan, title=f"{case.name} car (seed Fig. {fig_name[4:7].replace('_', '.')})")
+        fig = plot_verification(case.result, case.midspan, title=f"{case.name} car (Abuodeh & Redmond's Fig. {fig_name[4:7].replace('_', '.')})")
         fig.savefig(out / fig_name, dpi=120)
     text = (
-        "# vbijax verification against the seed (Abuodeh & Redmond, Sect. 8.3)\n\n"
+        "# vbijax verification against Abuodeh & Redmond (Abuodeh & Redmond, Sect. 8.3)\n\n"
         "One-sided DFT amplitude |X|/N; the vehicle spectrum is zero-padded to the next power of two.\n"
         "HHT α = −0.41421, Δt = 1 ms, 50 elements. The half car's road is one class A realisation\n"
         "(G_d = 32e-6 m³, key 0): its peaks depend on the realisation, so the spread over 32 more\n"
