@@ -25,6 +25,7 @@ from ._loss import Misfit, PassInfo, Problem, objective, pass_groups
 from ._measurement import Measurement
 from ._optimise import Optimizer, flatten, minimise
 from ._parametrisation import DamageBasis, Regularisation, _check_bounds
+from ._observation import default_model_step, logger_taps
 from ._result import Identification, find_zones
 from ._uncertainty import gauss_newton, inverse_sqrt, laplace
 
@@ -71,6 +72,42 @@ def _released_elements(problem: Problem, free: dict, threshold: float):
     for a, b, _ in zones:
         out[max(round(a) - REFIT_MARGIN, 0): min(round(b) + REFIT_MARGIN, n)] = True
     return out
+
+
+def _model_step(dt, measurements, items, vehicles, length: float, integrator) -> float:
+    """The model's integration step (s): ``dt`` checked, or by default ``default_model_step``'s accuracy rule."""
+    if dt is not None:
+        dt = float(dt)
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt: must be a finite number > 0 (s), got {dt!r}")
+        return dt
+    highest = max(float(np.max(np.asarray(v.natural_frequencies()))) for v in vehicles)
+    duration = max(crossing_time(length, v, m.speed) for m, v in zip(measurements, items))
+    return default_model_step([m.dt for m in measurements], highest, duration, integrator)
+
+
+def _on_model_grid(m: Measurement, dt: float, where: str):
+    """``(record, stride, taps)``: how pass ``m`` is compared with a model stepped at ``dt`` (s).
+
+    A record sampled every ``stride`` model steps (a whole number) is kept
+    as it is and the model's response filtered and sampled like it
+    (``inverse._observation``); a record finer than the model step is
+    resampled to it (anti-aliased) and compared step by step.
+    """
+    ratio = m.dt / dt
+    if ratio < 1.0 - 1e-9:
+        try:
+            return m.resample(dt), 1, None
+        except ValueError as err:
+            raise ValueError(f"{where}.{err}") from None
+    stride = round(ratio)
+    if abs(ratio - stride) > 1e-6 * ratio:
+        finer = m.dt / math.ceil(ratio)
+        raise ValueError(f"{where}.dt: the record's step {m.dt:g} s is not a whole multiple of the model step "
+                         f"dt = {dt:g} s; give a model dt that divides it (e.g. {finer:g} s) or one >= {m.dt:g} s")
+    at_nyquist = m.cutoff is None or m.cutoff >= 0.5 / dt * (1.0 - 1e-9)
+    taps = None if stride == 1 and at_nyquist else logger_taps(m.cutoff, dt)
+    return m, stride, taps
 
 
 def crossing_time(beam_length: float, vehicle, speed: float) -> float:
@@ -152,8 +189,14 @@ def identify(
     ``DamageBasis.elements``) with factors in ``bounds`` = (f_min, 1)
     (default (0.05, 1)); ``regularisation`` (default L2 towards healthy,
     prior std 0.2 per element loss, total variation 20 and sparsity 50, see
-    ``DEFAULT_REGULARISATION``). Model: ``dt`` (s, default the records' step; records
-    are resampled to it, coarser only), ``n_modes`` (default ``"auto"``: 24, or every
+    ``DEFAULT_REGULARISATION``). Model: ``dt`` (s), the model's integration
+    step, apart from the records' steps: a record sampled every ``k`` model
+    steps (``k`` whole) is compared at its own sample times with the model's
+    response filtered as its logger filtered it (``Measurement.cutoff``), a
+    record finer than ``dt`` is resampled to it; default: the largest step
+    that divides every record's step and keeps the phase drift of the
+    vehicle's highest mode over the crossing within
+    ``inverse._observation.PHASE_DRIFT`` rad. ``n_modes`` (default ``"auto"``: 24, or every
     mode of a beam with fewer free DOFs; a truncated
     modal basis, several times faster than all modes; with 12 modes the
     truncation error of the static deflection near the supports is fitted
@@ -199,15 +242,8 @@ def identify(
     uniq, index = _distinct(items)
 
     # ---------------------------------------------------------- model grid
-    if dt is None:
-        steps = sorted({m.dt for m in measurements})
-        if len(steps) > 1 and not math.isclose(steps[0], steps[-1], rel_tol=1e-9):
-            raise ValueError(f"dt: the measurements are sampled at different steps {steps} s; give the model dt "
-                             "(>= the coarsest) to resample them to")
-        dt = steps[-1]
-    dt = float(dt)
-    if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt: must be a finite number > 0 (s), got {dt!r}")
+    integrator = vb.HHT() if integrator is None else integrator
+    dt = _model_step(dt, measurements, items, uniq, float(beam.length), integrator)
     if n_modes == "auto":
         n_modes = min(DEFAULT_N_MODES, int(beam.free_dofs.size))
     if n_modes is not None:
@@ -222,14 +258,11 @@ def identify(
         where = f"measurements[{i}]"
         cols = m.channel_indices(v.dof_names, where=where)
         crossing = crossing_time(L, v, m.speed)
-        try:
-            rec = m.resample(dt)
-        except ValueError as err:
-            raise ValueError(f"{where}.{err}") from None
+        rec, stride, taps = _on_model_grid(m, dt, where)
         rec.check_covers(crossing, where=where)
         steps = vb.step_count(crossing, dt)
-        n = min(rec.n_samples, steps + 1)
-        passes.append(PassInfo(m.speed, index[i], cols, n, steps * dt))
+        n = min(rec.n_samples, steps // stride + 1)
+        passes.append(PassInfo(m.speed, index[i], cols, n, steps * dt, stride, taps))
         records.append(np.asarray(rec.vehicle_acceleration[:n]))
         sigmas.append(np.asarray(rec.noise_level(), float))
         given.append(rec.noise_known)
@@ -285,7 +318,7 @@ def identify(
         raise ValueError("band: only used with misfit='frequency'")
     for info in passes:
         if misfit.domain == "frequency":
-            misfit.bins(info.n, dt)  # raises if the band holds no bin
+            misfit.bins(info.n, dt * info.stride)  # raises if the band holds no bin
 
     if isinstance(optimizer, str):
         optimizer = Optimizer(optimizer)
@@ -299,7 +332,6 @@ def identify(
         raise ValueError(f"threshold: must lie in (0, 1) (an EI loss), got {threshold!r}")
     if not 0.0 < level < 1.0:
         raise ValueError(f"level: must lie in (0, 1), got {level!r}")
-    integrator = vb.HHT() if integrator is None else integrator
     contact = vb.LinearContact() if contact is None else contact
 
     problem = Problem(

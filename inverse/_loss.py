@@ -32,6 +32,7 @@ import numpy as np
 
 import vbijax as vb
 
+from ._observation import observe
 from ._parametrisation import DamageBasis, Regularisation
 from ._unknowns import RoadEstimate, VehicleEstimate
 
@@ -90,14 +91,18 @@ class Misfit:
 
 class PassInfo(NamedTuple):
     """Static description of one pass: speed (m/s), index of its vehicle in
-    ``Problem.vehicles``, recorded DOF indices, number of compared samples ``n``
-    and the model's run time (s)."""
+    ``Problem.vehicles``, recorded DOF indices, number of compared record
+    samples ``n``, the model's run time (s), the record's step in model steps
+    ``stride`` and the logger's filter ``taps`` on the model grid (``None``:
+    point samples), see ``inverse._observation``."""
 
     speed: float
     vehicle: int
     channels: tuple
     n: int
     duration: float
+    stride: int = 1
+    taps: tuple | None = None
 
 
 @partial(
@@ -113,7 +118,7 @@ class Problem:
 
     ``beam``: the identification model (healthy); ``vehicles``: distinct
     vehicles (nominal); ``road``: known ``vbijax.Profile`` or ``None``;
-    ``records[i]`` (n_i, n_ch_i) measured accelerations on the model grid;
+    ``records[i]`` (n_i, n_ch_i) measured accelerations, every ``passes[i].stride`` model steps;
     ``sigmas[i]`` (n_ch_i,) their noise standard deviations; ``basis``;
     ``vehicle_nominal`` (n_vehicles, n_names) nominal values of the estimated
     fields or ``None``; ``road_stations`` (n_road,) m or ``None``;
@@ -206,13 +211,13 @@ class Problem:
             acc = jax.vmap(run, in_axes=(0, axis))(speeds, veh)
             for j, i in enumerate(members):
                 info = self.passes[i]
-                out[i] = acc[j, : info.n][:, np.asarray(info.channels)]
+                out[i] = observe(acc[j][:, np.asarray(info.channels)], info.taps, info.stride, info.n)
         return tuple(out)
 
     def residual_blocks(self, nat: dict) -> tuple:
         """Weighted residuals per pass in the misfit's domain: tuple of (m_i, n_ch_i)."""
-        return tuple(self.misfit.transform((model - rec) / sig, self.dt)
-                     for model, rec, sig in zip(self.simulate(nat), self.records, self.sigmas))
+        return tuple(self.misfit.transform((model - rec) / sig, self.dt * info.stride)
+                     for model, rec, sig, info in zip(self.simulate(nat), self.records, self.sigmas, self.passes))
 
     def penalty(self, nat: dict):
         """Regularisation and priors (scalar), in units of ½χ²."""

@@ -24,7 +24,7 @@ MIN_COVERAGE = 0.9
 
 
 @partial(jax.tree_util.register_dataclass, data_fields=["vehicle_acceleration", "noise"],
-         meta_fields=["speed", "dt", "channels", "noise_is_estimate"])
+         meta_fields=["speed", "dt", "channels", "noise_is_estimate", "cutoff"])
 @dataclasses.dataclass(frozen=True)
 class Measurement:
     """One crossing: accelerations ``(n_t, n_channels)`` sampled every ``dt`` s from t = 0.
@@ -40,7 +40,11 @@ class Measurement:
     ``noise_level``). ``noise_is_estimate``: ``noise`` holds an estimate
     (as ``resample`` stores it, from the record before resampling)
     rather than a known level, so identification may revise it from the
-    residuals.
+    residuals. ``cutoff``: the cut-off frequency (Hz, at most the Nyquist
+    frequency ``1/(2 dt)``) of the logger's anti-alias filter, taken as a
+    zero-phase low-pass (``inverse._observation``); ``None``: the record
+    holds point samples of the response. Identification filters the model's
+    response the same way before comparing.
     """
 
     speed: float
@@ -49,6 +53,7 @@ class Measurement:
     channels: tuple | None = None
     noise: object = None
     noise_is_estimate: bool = False
+    cutoff: float | None = None
 
     def __post_init__(self):
         acc = self.vehicle_acceleration
@@ -84,6 +89,12 @@ class Measurement:
             if noise.shape != (a.shape[1],) or not np.all(np.isfinite(noise)) or not np.all(noise > 0):
                 raise ValueError(
                     f"noise: must be finite and > 0 with one entry per channel ({a.shape[1]}), got {noise!r}")
+        if self.cutoff is not None:
+            cutoff = _positive("cutoff", self.cutoff)
+            if cutoff > 0.5 / dt * (1.0 + 1e-9):
+                raise ValueError(f"cutoff: must be at most the record's Nyquist frequency {0.5 / dt:g} Hz "
+                                 f"(dt = {dt:g} s), got {cutoff:g} Hz")
+            object.__setattr__(self, "cutoff", cutoff)
         object.__setattr__(self, "speed", speed)
         object.__setattr__(self, "dt", dt)
         object.__setattr__(self, "vehicle_acceleration", a)
@@ -171,7 +182,9 @@ class Measurement:
             return self
         acc, gain = resample(self.vehicle_acceleration, self.dt, dt)
         noise = self.noise_level() * gain
-        return Measurement(self.speed, dt, acc, self.channels, noise, not self.noise_known)
+        # The filter at the new Nyquist frequency is the new record's anti-alias filter.
+        cutoff = 0.5 / dt if self.cutoff is None else min(self.cutoff, 0.5 / dt)
+        return Measurement(self.speed, dt, acc, self.channels, noise, not self.noise_known, cutoff)
 
     # ------------------------------------------------------------------ io
     def save_npz(self, path) -> None:
@@ -181,6 +194,8 @@ class Measurement:
             extra["channels"] = np.asarray(self.channels)
         if self.noise_is_estimate:
             extra["noise_is_estimate"] = np.asarray(True)
+        if self.cutoff is not None:
+            extra["cutoff"] = np.asarray(self.cutoff)
         np.savez(path, time=self.t, vehicle_acceleration=np.asarray(self.vehicle_acceleration),
                  speed=self.speed, dt=self.dt, **extra)
 
@@ -353,7 +368,8 @@ def load_npz(path, speed=None, *, dt=None, noise=None) -> Measurement:
 
     Keys: ``vehicle_acceleration`` (n_t, n_channels); ``time`` (n_t,) s or
     ``dt`` (scalar, s); optional ``channels`` (names), ``speed`` (m/s,
-    overridden by the argument) and ``noise``. ``dt``: resample to this step.
+    overridden by the argument), ``noise`` and ``cutoff`` (Hz, the logger's
+    anti-alias filter). ``dt``: resample to this step.
     """
     path = Path(path)
     with np.load(path, allow_pickle=False) as z:
@@ -372,6 +388,7 @@ def load_npz(path, speed=None, *, dt=None, noise=None) -> Measurement:
         if noise is None and "noise" in keys:
             noise = np.asarray(z["noise"], float)
             estimate = bool(z["noise_is_estimate"]) if "noise_is_estimate" in keys else False
+        cutoff = float(z["cutoff"]) if "cutoff" in keys else None
         if "time" in keys:
             t = np.asarray(z["time"], float)
         elif "dt" in keys:
@@ -386,5 +403,5 @@ def load_npz(path, speed=None, *, dt=None, noise=None) -> Measurement:
                          f"channel {bad[0][1]}")
     _check_time(t, f"{path}: 'time'")
     acc, step = _uniform(t, acc, f"{path}: 'time'")
-    m = Measurement(speed, step, acc, channels, noise, estimate)
+    m = Measurement(speed, step, acc, channels, noise, estimate, cutoff)
     return m if dt is None else m.resample(dt)

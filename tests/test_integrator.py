@@ -1,5 +1,7 @@
 """HHT-α: one step against the coupled equations solved densely, second-order convergence, energy behaviour."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -145,3 +147,20 @@ def test_step_solves_the_coupled_alpha_equations(integrator):
     for name, want in expect.items():
         got = np.asarray(getattr(new, name))
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.max(np.abs(want)), err_msg=name)
+
+
+@pytest.mark.parametrize("omega_dt", [0.01, 0.1, 0.5, 1.5])
+def test_frequency_error_of_the_trapezoidal_rule_in_closed_form(omega_dt):
+    # The trapezoidal rule's amplification eigenvalues are (1 − Ω²/4 ± iΩ)/(1 + Ω²/4): phase 2·atan(Ω/2).
+    exact = 2.0 * math.atan(omega_dt / 2.0) / omega_dt - 1.0
+    # Round-off: the eigenvalue's phase is found to ~1e-15 absolute, i.e. ~1e-15/Ω in the relative error.
+    floor = 1e-13 / omega_dt
+    assert vb.HHT(alpha=0.0).frequency_error(omega_dt) == pytest.approx(exact, rel=0, abs=floor)
+    assert vb.Newmark().frequency_error(omega_dt) == pytest.approx(exact, rel=0, abs=floor)
+
+
+def test_frequency_error_of_hht_is_second_order_and_grows_with_dissipation():
+    # HHT-α is second order: the error falls 4× per halved step; α < 0 lengthens the period further.
+    e1, e2 = vb.HHT().frequency_error(0.1), vb.HHT().frequency_error(0.05)
+    assert e1 < 0 and e2 < 0 and e1 / e2 == pytest.approx(4.0, rel=1e-2)
+    assert vb.HHT().frequency_error(0.1) < vb.HHT(alpha=-0.1).frequency_error(0.1) < vb.HHT(alpha=0.0).frequency_error(0.1)

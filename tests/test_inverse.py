@@ -207,8 +207,9 @@ def test_identify_bad_input(small_beam, vehicle, record):
     wrong = inverse.Measurement(record.speed, record.dt, record.vehicle_acceleration, ("bounce", "roll"))
     with pytest.raises(ValueError, match=r"measurements\[0\].channels: \['roll'\] not among the vehicle's DOFs"):
         inverse.identify(small_beam, vehicle, [wrong])
-    with pytest.raises(ValueError, match="cannot be resampled to the finer model step"):
-        inverse.identify(small_beam, vehicle, [record], dt=1e-3)
+    with pytest.raises(ValueError, match=r"measurements\[0\].dt: the record's step 0.002 s is not a whole multiple "
+                                         r"of the model step dt = 0.0015 s; give a model dt that divides it \(e.g. 0.001 s\)"):
+        inverse.identify(small_beam, vehicle, [record], dt=1.5e-3)
     with pytest.raises(ValueError, match="exclude the healthy state"):
         inverse.identify(small_beam, vehicle, [record], bounds=(0.1, 0.95))
     with pytest.raises(ValueError, match="identification model must be the healthy beam"):
@@ -303,7 +304,7 @@ def test_default_modes_fit_a_beam_with_fewer_free_dofs(vehicle):
     # 8 elements have 16 free DOFs, fewer than the default 24 modes: all of them are used.
     beam = vb.Beam.uniform(n_elements=8, **SMALL_BEAM)
     m = inverse.synthetic_measurement(beam, vehicle, 10.0, 2e-3, noise=0.0)
-    result = inverse.identify(beam, vehicle, [m], max_iter=2, n_starts=1, uncertainty=False, progress=False)
+    result = inverse.identify(beam, vehicle, [m], dt=2e-3, max_iter=2, n_starts=1, uncertainty=False, progress=False)
     assert result.stiffness_factors.shape == (8,)
     with pytest.raises(ValueError, match="n_modes: must be <= 16"):
         inverse.identify(beam, vehicle, [m], n_modes=24)

@@ -35,7 +35,7 @@ def setup():
 
 def _identify(beam, vehicle, record, l1=0.0):
     return inverse.identify(beam, vehicle, [record], regularisation=inverse.Regularisation(l2=L2, l1=l1), n_modes=4,
-                            n_starts=1, refit=False, progress=False)
+                            dt=4e-3, n_starts=1, refit=False, progress=False)
 
 
 @pytest.mark.slow
@@ -103,13 +103,13 @@ def test_sample_posterior_bad_input(setup):
     beam, vehicle = setup
     m = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, noise=0.0)
     flat = inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration, m.channels, noise=np.array([1.0, 1.0]))
-    result = inverse.identify(beam, vehicle, [flat], n_modes=4, n_starts=1, max_iter=1, refit=False,
+    result = inverse.identify(beam, vehicle, [flat], n_modes=4, dt=4e-3, n_starts=1, max_iter=1, refit=False,
                               uncertainty=False, progress=False)
     with pytest.raises(ValueError, match="uncertainty=False"):
         inverse.sample_posterior(result)
     with pytest.raises(ValueError, match="result: must be an inverse.Identification"):
         inverse.sample_posterior(object())
-    with_unc = inverse.identify(beam, vehicle, [flat], n_modes=4, n_starts=1, max_iter=1, refit=False,
+    with_unc = inverse.identify(beam, vehicle, [flat], n_modes=4, dt=4e-3, n_starts=1, max_iter=1, refit=False,
                                 progress=False)
     with pytest.raises(ValueError, match="n_samples: must be an integer >= 2, got 1"):
         inverse.sample_posterior(with_unc, n_samples=1)
@@ -129,7 +129,7 @@ def test_preconditioner_undoes_the_kinks_of_the_default_prior(setup):
     # Default prior (TV 20, sparsity 50), data without information, all losses near zero: the
     # Laplace covariance is that of the smoothed TV's curvature tv/ε at zero differences and of
     # the L2 term alone; the preconditioner's, of the priors' own variances 2/tv² and 1/l1².
-    result = inverse.identify(beam, vehicle, [flat], n_modes=4, n_starts=1, max_iter=1, refit=False, progress=False)
+    result = inverse.identify(beam, vehicle, [flat], n_modes=4, dt=4e-3, n_starts=1, max_iter=1, refit=False, progress=False)
     post = result.posterior
     sd = post.slices["damage"]
     nat = {k: np.asarray(v) for k, v in result.params.items()}
@@ -176,7 +176,7 @@ def test_draws_of_the_estimated_road_and_vehicle(setup):
                                            key=jax.random.PRNGKey(6), known_noise=True)
     estimate = inverse.RoadEstimate(spacing=1.0)
     result = inverse.identify(beam, vehicle, [record], estimate, vehicle_estimate=("body_mass",), n_modes=4,
-                              n_starts=1, max_iter=3, refit=False, progress=False)
+                              dt=4e-3, n_starts=1, max_iter=3, refit=False, progress=False)
     post = inverse.sample_posterior(result, n_samples=6, n_warmup=0, max_tree_depth=3, progress=False)
     n_road = result.road.x.size
     assert post.road.shape == (2, 6, n_road) and post.vehicle.shape == (2, 6, 1, 1)

@@ -134,8 +134,9 @@ def _parser() -> argparse.ArgumentParser:
     ide.add_argument("--channels", nargs="+", metavar="NAME",
                      help="CSV columns to fit; they are vehicle DOF names (default: every column but the time)")
     ide.add_argument("--dt", type=_positive_float("s"), metavar="S",
-                     help="model time step in s; the record is resampled to it, coarser only (default: the "
-                          "record's step)")
+                     help="model time step in s, apart from the record's (a record sampled every k steps is "
+                          "compared at its own times; a finer one is resampled); default: the step of "
+                          "inverse.identify's accuracy rule")
     ide.add_argument("--n-modes", type=_positive_int, metavar="N",
                      help="bridge modes in the model (default: the scenario's n_modes, else 24, or all of "
                           "a smaller beam)")

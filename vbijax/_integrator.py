@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import _validate as v
 from ._small import matvec, rpad
@@ -108,6 +109,27 @@ class _AlphaMethod:
     alpha: float
     beta: float
     gamma: float
+
+    def frequency_error(self, omega_dt: float) -> float:
+        """Relative frequency error ``ω̄/ω − 1`` of an undamped oscillator stepped at ``ω·Δt = omega_dt``.
+
+        From the one-step amplification matrix of ``(u, u̇, ü)`` for
+        ``ü + ω² u = 0`` under this method's equations,
+        ``ü₁ + (1 + α) ω² u₁ − α ω² u₀ = 0`` with Newmark's updates of ``u``
+        and ``u̇`` (Hilber, Hughes & Taylor 1977): its principal eigenvalues
+        are ``ρ·exp(±i ω̄ Δt)``. Negative: the numerical period is too long.
+        For the trapezoidal rule it is ``−(ωΔt)²/12`` to leading order.
+        A plain-number computation (NumPy), for choosing steps.
+        """
+        w2 = float(omega_dt) ** 2
+        al, be, ga = float(self.alpha), float(self.beta), float(self.gamma)
+        amplification = np.zeros((3, 3))
+        for j, (u0, v0, a0) in enumerate(np.eye(3)):  # Δt = 1: the map depends on ω·Δt alone
+            a1 = (-(1.0 + al) * w2 * (u0 + v0 + (0.5 - be) * a0) + al * w2 * u0) / (1.0 + (1.0 + al) * w2 * be)
+            amplification[:, j] = (u0 + v0 + (0.5 - be) * a0 + be * a1, v0 + (1.0 - ga) * a0 + ga * a1, a1)
+        eig = np.linalg.eigvals(amplification)
+        principal = eig[np.argmax(np.abs(eig.imag))]
+        return float(abs(np.angle(principal)) / float(omega_dt) - 1.0)
 
     def _coefficients(self, dt):
         """``(a₁, κ_s, κ_v, c₁, c₂)`` of ``Stepper``."""

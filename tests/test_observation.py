@@ -1,0 +1,97 @@
+"""inverse._observation: the model's response as a logger records it, and the default model step."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import inverse
+import vbijax as vb
+from inverse import _observation as obs
+from inverse._measurement import resample
+
+from conftest import HC_VEHICLE
+
+
+def test_point_samples_are_every_stride_th_step():
+    history = jnp.arange(30.0).reshape(15, 2)
+    np.testing.assert_array_equal(obs.observe(history, None, 3, 4), history[::3][:4])
+
+
+def test_the_logger_filter_passes_its_band_and_stops_above_it():
+    dt, cutoff = 2.5e-4, 250.0
+    t = dt * np.arange(4000)
+    taps = obs.logger_taps(cutoff, dt)
+    low = obs.observe(jnp.sin(2 * np.pi * 20.0 * t)[:, None], taps, 4, 1000)
+    high = obs.observe(jnp.sin(2 * np.pi * 600.0 * t)[:, None], taps, 4, 1000)
+    inner = slice(50, 950)  # away from the reflected ends
+    # A Blackman-windowed sinc: passband ripple and stopband leakage ~1e-4 of the amplitude.
+    np.testing.assert_allclose(low[inner, 0], np.sin(2 * np.pi * 20.0 * t[::4][inner]), atol=2e-4)
+    assert float(jnp.max(jnp.abs(high[inner]))) < 1e-3
+
+
+def test_observing_at_the_record_nyquist_is_what_measurement_resample_records():
+    # Measurement.resample is a logger with its cut-off at the new Nyquist frequency: the model's
+    # response observed that way equals the resampled record to round-off.
+    dt, stride = 2.5e-4, 4
+    t = dt * np.arange(2001)
+    history = np.stack([np.sin(2 * np.pi * 7.0 * t) + 0.1 * np.cos(2 * np.pi * 300.0 * t), t**2], axis=1)
+    expected, _ = resample(history, dt, stride * dt)
+    got = obs.observe(jnp.asarray(history), obs.logger_taps(0.5 / (stride * dt), dt), stride, expected.shape[0])
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+
+
+def test_common_step_of_mixed_rates():
+    assert float(obs.common_step([5e-3, 2e-3, 1e-3, 5e-4])) == pytest.approx(5e-4, rel=1e-12)
+    assert float(obs.common_step([1e-3, 1.5e-3])) == pytest.approx(5e-4, rel=1e-12)
+
+
+def test_default_model_step_is_the_largest_within_the_phase_bound():
+    hht = vb.HHT()
+    f, duration = 15.4, 2.7  # the verification half car's rear axle hop, a 27 m crossing at 10 m/s
+    dt = obs.default_model_step([1e-3, 5e-3], f, duration, hht)
+    omega = 2 * np.pi * f
+    k = round(1e-3 / dt)
+    assert 1e-3 / dt == pytest.approx(k, rel=1e-12) and 5e-3 / dt == pytest.approx(5 * k, rel=1e-12)
+    drift = lambda step: abs(hht.frequency_error(omega * step)) * omega * duration  # noqa: E731
+    assert drift(dt) <= obs.PHASE_DRIFT < drift(1e-3 / (k - 1))
+
+
+def test_a_record_rate_that_is_no_multiple_of_the_model_step_is_refused():
+    beam = vb.Beam.uniform(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=6, damping_ratio=0.03)
+    car = vb.HalfCar(**HC_VEHICLE)
+    m = inverse.synthetic_measurement(beam, car, 12.0, 1e-3, noise=0.0)
+    with pytest.raises(ValueError, match=r"measurements\[0\].dt: the record's step 0.001 s is not a whole multiple "
+                                         r"of the model step dt = 0.0003 s"):
+        inverse.identify(beam, car, [m], dt=3e-4)
+    with pytest.raises(ValueError, match=r"cutoff: must be at most the record's Nyquist frequency 500 Hz"):
+        inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration, cutoff=800.0)
+
+
+@pytest.mark.slow
+def test_records_at_four_rates_fit_a_finer_model_than_their_steps():
+    """Data from a finer model (dt 0.125 ms) decimated by loggers to 2 kHz, 1 kHz, 500 Hz and 200 Hz, with a
+    sensor floor; the identification model runs at its default step (finer than 1 ms) and compares each record
+    at its own times: at the true bridge the whitened misfit is the noise alone (χ²/datum ≈ 1)."""
+    beam = vb.Beam.uniform(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=12,
+                           damping_ratio=0.03)
+    car = vb.HalfCar(**HC_VEHICLE)
+    sigma = np.array([0.01, 0.003])
+    speeds, steps = (9.0, 10.0, 11.0, 12.0), (5e-4, 1e-3, 2e-3, 5e-3)
+    data = []
+    for i, (speed, step) in enumerate(zip(speeds, steps)):
+        fine = inverse.synthetic_measurement(beam, car, speed, 1.25e-4, noise=0.0, n_modes=12)
+        logged = fine.resample(step)
+        noise = np.asarray(jax.random.normal(jax.random.PRNGKey(i), logged.vehicle_acceleration.shape)) * sigma
+        data.append(inverse.Measurement(speed, step, logged.vehicle_acceleration + noise, logged.channels, sigma,
+                                        cutoff=logged.cutoff))
+    result = inverse.identify(beam, car, data, n_modes=12, max_iter=1, n_starts=1, refit=False, uncertainty=False,
+                              progress=False)
+    problem = result.problem
+    assert problem.dt < 1e-3 and all(math.isclose(s / problem.dt, round(s / problem.dt)) for s in steps)
+    healthy = {"damage": jnp.zeros(beam.n_elements)}
+    for block, info in zip(problem.residual_blocks(healthy), problem.passes):
+        chi2 = float(jnp.mean(block**2))
+        assert 0.8 < chi2 < 1.25, (info.stride, chi2)
