@@ -15,6 +15,7 @@ descent through the differentiable simulator ``vbijax.simulate``.
 * ``plot_identification`` — identified vs true field with the band.
 """
 
+from ._diagnostics import IdentificationWarning
 from ._file import IdentificationFile, load_identification, save_identification
 from ._identify import crossing_time, identify
 from ._loss import Misfit, Problem, objective
@@ -33,5 +34,5 @@ __all__ = [
     "RoadEstimate", "Misfit", "Problem", "objective", "Optimizer", "minimise", "identify", "crossing_time",
     "Identification", "find_zones", "synthetic_measurement", "Posterior", "laplace", "plot_identification",
     "PosteriorSamples", "sample_posterior", "log_density", "IdentificationFile", "save_identification",
-    "load_identification",
+    "load_identification", "IdentificationWarning",
 ]

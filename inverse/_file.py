@@ -33,7 +33,7 @@ class IdentificationFile(ElementGrid):
     scenario's own damage when it had one (``None`` otherwise);
     ``history`` (n_iter + 1,) objective per iteration; ``element_length`` m;
     ``threshold`` the EI loss defining zones; ``metadata`` the rest
-    (objective, convergence, zones, scenario, data file, versions).
+    (objective, convergence, zones, warnings, scenario, data file, versions).
     """
 
     stiffness_factors: np.ndarray
@@ -89,6 +89,7 @@ def save_identification(path, identification, scenario=None, *, true_factors=Non
         "n_iterations": int(identification.n_iterations), "elapsed": float(identification.elapsed),
         "zones": [[float(a), float(b), float(c)] for a, b, c in identification.zones()],
         "chi2_per_datum": [float(x) for x in identification.chi2_per_datum],
+        "warnings": list(identification.warnings),
         "vehicle_estimates": [{k: list(v) for k, v in est.items()} for est in identification.vehicle_estimates],
         "scenario": None if scenario is None else scenario.config,
         "scenario_source": None if scenario is None else scenario.source,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 from collections.abc import Sequence
 
 import jax
@@ -21,6 +22,7 @@ import numpy as np
 
 import vbijax as vb
 
+from ._diagnostics import IdentificationWarning, diagnose
 from ._loss import Misfit, PassInfo, Problem, objective, pass_groups
 from ._measurement import Measurement
 from ._optimise import Optimizer, flatten, minimise
@@ -344,7 +346,7 @@ def identify(
     )
 
     # ------------------------------------------------------------ starts
-    nuisance = {}
+    nuisance, stages = {}, {}
     if vehicle_estimate is not None:
         nuisance["vehicle"] = jnp.zeros((len(uniq), len(vehicle_estimate.names)))
     if road_estimate is not None:
@@ -367,6 +369,7 @@ def identify(
                          precondition=(x_cal, c), active=[True] + [False] * (n_starts - 1), progress=progress,
                          desc="calibrate")
         nuisance = {k: v[0] for k, v in stage.params.items() if k != "damage"}
+        stages["calibration"] = (bool(stage.converged[0]), int(stage.iterations[0]), optimizer.max_iter)
     bumps = [None] + [int(round((j - 0.5) * basis.n_basis / (n_starts - 1))) for j in range(1, n_starts)]
     damage0 = jnp.stack([basis.initial(0.01, bump=b) for b in bumps])
     params0 = {"damage": damage0, **{k: jnp.stack([v] * n_starts) for k, v in nuisance.items()}}
@@ -382,6 +385,7 @@ def identify(
     free = jax.tree_util.tree_map(lambda a: a[best], trace.params)
     history, value = trace.history[:, best], float(trace.values[best])
     converged, n_iter = bool(trace.converged[best]), int(trace.iterations[best])
+    stages["fit"] = (converged, n_iter, optimizer.max_iter)
     if refit:
         released = _released_elements(problem, free, threshold)
         if released is not None:
@@ -405,6 +409,7 @@ def identify(
             history = np.concatenate([trace.history[:, best], again.history[1:, best]])
             value, converged = float(again.values[best]), bool(again.converged[best])
             n_iter = int(trace.iterations[best] + again.iterations[best])
+            stages["refit"] = (converged, int(again.iterations[best]), optimizer.max_iter)
     nat = problem.natural_from_free(free)
     factors = np.asarray(problem.factors(nat))
 
@@ -415,9 +420,12 @@ def identify(
         post = laplace(problem, nat, level=level, rescale=[not g for g in given])
         std, lower, upper = post.std, post.lower, post.upper
         noise = tuple(s * k for s, k in zip(sigmas, post.noise_scale))
-        chi2 = post.chi2_per_datum  # from the linearisation's residuals: no separate simulation
+        chi2 = post.chi2_per_channel  # from the linearisation's residuals: no separate simulation
     else:
-        chi2 = tuple(float(np.mean(np.asarray(b) ** 2)) for b in problem.residual_blocks(nat))
+        chi2 = tuple(np.mean(np.asarray(b) ** 2, axis=0) for b in problem.residual_blocks(nat))
+    findings = diagnose(problem, chi2, factors, float(basis.lower), stages)
+    for finding in findings:
+        warnings.warn(finding, IdentificationWarning, stacklevel=2)
 
     vehicles_out = problem.vehicle_models(nat)
     estimates = []
@@ -440,7 +448,9 @@ def identify(
         stiffness_factors=factors, std=std, lower=lower, upper=upper, level=level,
         history=history, start_histories=trace.history, objective=value,
         vehicles=tuple(vehicles_out[i] for i in index), vehicle_estimates=tuple(estimates), road=road_out,
-        road_std=road_std, noise=noise, chi2_per_datum=chi2, element_length=L / beam.n_elements,
+        road_std=road_std, noise=noise, chi2_per_datum=tuple(float(np.mean(c)) for c in chi2),
+        chi2_per_channel=tuple(np.asarray(c) for c in chi2), warnings=tuple(findings),
+        element_length=L / beam.n_elements,
         threshold=threshold, converged=converged, n_iterations=n_iter,
         elapsed=time.perf_counter() - t0, params=jax.tree_util.tree_map(np.asarray, nat), posterior=post,
         problem=problem,

@@ -44,8 +44,10 @@ class Identification(ElementGrid):
     estimated fields per distinct vehicle, ``{name: (value, relative std)}``;
     ``road``: the road used (given, or the estimated ``vbijax.Profile``),
     ``road_std`` (n_road,) m for an estimated one; ``noise``: per pass the
-    noise levels (n_ch,) behind the intervals; ``chi2_per_datum`` per pass at
-    the optimum with the initial noise levels; ``element_length`` m;
+    noise levels (n_ch,) behind the intervals; ``chi2_per_datum`` per pass
+    and ``chi2_per_channel`` per pass (n_ch,) at the optimum with the initial
+    noise levels; ``warnings``: what the checks of ``inverse._diagnostics``
+    found (each also issued as an ``IdentificationWarning``); ``element_length`` m;
     ``threshold`` the default EI loss for ``zones``; ``converged``
     whether the selected start met the tolerance; ``elapsed`` s wall clock.
     ``params`` the natural unknowns at the optimum and ``posterior`` the
@@ -78,6 +80,8 @@ class Identification(ElementGrid):
     params: dict
     posterior: object
     problem: object = None
+    chi2_per_channel: tuple = ()
+    warnings: tuple = ()
 
     @property
     def loss(self) -> np.ndarray:

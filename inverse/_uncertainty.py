@@ -59,8 +59,9 @@ class Posterior:
     (n_elements, n_elements); ``covariance`` (P, P) of the natural unknowns in
     the order of ``slices`` (name → slice); ``noise_scale``: per pass, the
     factor (n_ch,) applied to the noise levels (1 where they were given);
-    ``chi2_per_datum``: per pass, the mean squared weighted residual at the
-    optimum with the noise levels given to it.
+    ``chi2_per_channel``: per pass (n_ch,), the mean squared weighted
+    residual of each channel at the optimum with the noise levels given to
+    it; ``chi2_per_datum`` per pass, their mean.
     """
 
     std: np.ndarray
@@ -71,7 +72,11 @@ class Posterior:
     covariance: np.ndarray
     slices: dict
     noise_scale: tuple
-    chi2_per_datum: tuple
+    chi2_per_channel: tuple
+
+    @property
+    def chi2_per_datum(self) -> tuple:
+        return tuple(float(np.mean(c)) for c in self.chi2_per_channel)
 
     def block_std(self, name: str) -> np.ndarray:
         """Posterior standard deviations of one group of natural unknowns."""
@@ -90,7 +95,7 @@ def gauss_newton(problem: Problem, nat: dict, rescale=None):
     residuals (``None``: no pass). Returns ``(H, slices, noise_scale, G, chi2)``
     with ``slices`` name → slice of the flat unknowns, ``noise_scale`` per
     pass (n_ch,), ``G = ∂f/∂u`` (n_elements, n_basis) and ``chi2`` per pass
-    the mean squared weighted residual (before any rescaling).
+    the mean squared weighted residual of each channel (n_ch,), before any rescaling.
     """
     r, jac, hess, g = _linearise(problem, nat)
     r = np.asarray(r)
@@ -114,7 +119,7 @@ def gauss_newton(problem: Problem, nat: dict, rescale=None):
         s = np.where(s > 0, s, 1.0)
         scale_rows[start:start + m * n_ch] = np.tile(1.0 / s, m)
         noise_scale.append(s)
-        chi2.append(float(np.mean(block**2)))
+        chi2.append(np.mean(block**2, axis=0))
         start += m * n_ch
     j = j * scale_rows[:, None]
     h = j.T @ j + 0.5 * (h_prior + h_prior.T)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import warnings
 from pathlib import Path
 
 _EPILOG_SCENARIO = "Scenario keys, units and defaults: docs/scenario-files.md; examples: examples/*.toml."
@@ -339,19 +340,29 @@ def _identify(args) -> None:
     }
     _progress(args, f"identifying {beam.n_elements} stiffness factors from {measurement.n_samples} samples of "
                     f"{measurement.n_channels} channels ...")
-    ident = inverse.identify(
-        healthy, scenario.vehicle, [measurement], scenario.road, dt=args.dt, n_modes=options["n_modes"],
-        misfit=args.misfit, band=tuple(args.band) if args.band else None, optimizer=args.optimizer,
-        max_iter=args.max_iter, n_starts=args.n_starts, threshold=args.threshold, uncertainty=not args.no_uncertainty,
-        level=args.level, vehicle_estimate=tuple(args.estimate_vehicle) if args.estimate_vehicle else None,
-        integrator=scenario.integrator, contact=scenario.contact, progress=not args.quiet)
+    with warnings.catch_warnings():
+        # Printed below as plain lines, once each, rather than as Python warnings with source lines.
+        warnings.simplefilter("ignore", inverse.IdentificationWarning)
+        ident = _run_identify(inverse, args, healthy, scenario, measurement, options)
     if not np.all(np.isfinite(ident.stiffness_factors)):
         raise _UserError("the identification returned non-finite factors; nothing written. Check the data, dt and "
                          "the scenario")
     inverse.save_identification(out, ident, scenario, true_factors=None if np.allclose(truth, 1.0) else truth,
                         data_file=args.data, options=options)
     print(ident.summary())
+    for finding in ident.warnings:
+        print(f"warning: {finding}", file=sys.stderr)
     _progress(args, f"wrote {out}")
+
+
+def _run_identify(inverse, args, healthy, scenario, measurement, options):
+    """``inverse.identify`` with the command's options."""
+    return inverse.identify(
+        healthy, scenario.vehicle, [measurement], scenario.road, dt=args.dt, n_modes=options["n_modes"],
+        misfit=args.misfit, band=tuple(args.band) if args.band else None, optimizer=args.optimizer,
+        max_iter=args.max_iter, n_starts=args.n_starts, threshold=args.threshold, uncertainty=not args.no_uncertainty,
+        level=args.level, vehicle_estimate=tuple(args.estimate_vehicle) if args.estimate_vehicle else None,
+        integrator=scenario.integrator, contact=scenario.contact, progress=not args.quiet)
 
 
 def _load_sweep_store(path: Path):
