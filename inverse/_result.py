@@ -6,6 +6,9 @@ import dataclasses
 
 import numpy as np
 
+from vbijax import check_int
+
+from ._decision import ZONE_LENGTH, exceedance_probability, laplace_draws
 from ._grid import ElementGrid
 
 
@@ -106,6 +109,23 @@ class Identification(ElementGrid):
         if t.shape != self.stiffness_factors.shape:
             raise ValueError(f"true_factors: must have shape {self.stiffness_factors.shape}, got {t.shape}")
         return (t >= self.lower - 1e-12) & (t <= self.upper + 1e-12)
+
+    def damage_probability(self, threshold: float = 0.1, zone_length: float = ZONE_LENGTH, n_draws: int = 4000,
+                           seed: int = 0) -> float:
+        """Posterior probability that some zone's mean EI loss exceeds ``threshold`` (``inverse._decision``).
+
+        From the Laplace approximation: ``n_draws`` draws of the factors from
+        ``N(stiffness_factors, posterior.factor_covariance)``, clipped to the
+        bounds, each zone a run of elements spanning ``zone_length`` m; a
+        Monte Carlo estimate with error ``√(p(1 − p)/n_draws)``. For the full
+        posterior, ``PosteriorSamples.damage_probability`` uses NUTS draws.
+        """
+        if self.posterior is None:
+            raise ValueError("damage_probability: this identification was run with uncertainty=False")
+        lower_bound = float(self.problem.basis.lower) if self.problem is not None else 0.0
+        draws = laplace_draws(self.stiffness_factors, self.posterior.factor_covariance, lower_bound,
+                              check_int("n_draws", n_draws, 1), seed)
+        return exceedance_probability(draws, self.element_length, threshold, zone_length)
 
     def summary(self) -> str:
         zones = self.zones()

@@ -53,6 +53,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 
+from ._decision import ZONE_LENGTH, exceedance_probability
 from ._grid import ElementGrid
 from ._loss import objective_natural
 from ._optimise import Whitened, flatten, layout
@@ -258,6 +259,16 @@ class PosteriorSamples(ElementGrid):
             raise ValueError(f"true_factors: must have shape {self.stiffness_factors.shape}, got {t.shape}")
         lower, upper = self.interval()
         return (t >= lower) & (t <= upper)
+
+    def damage_probability(self, threshold: float = 0.1, zone_length: float = ZONE_LENGTH) -> float:
+        """Posterior probability that some zone's mean EI loss exceeds ``threshold``, from the draws.
+
+        The fraction of NUTS draws (all chains) whose worst run of elements
+        spanning ``zone_length`` m has lost more than ``threshold`` on
+        average (``inverse._decision``); with correlated draws its Monte Carlo
+        error is that of the effective sample size.
+        """
+        return exceedance_probability(self.flat, self.element_length, threshold, zone_length)
 
     def mean_loss(self, start: float, end: float) -> np.ndarray:
         """(n_chains·n_samples,) draws of the mean EI loss over the elements centred in [start, end] m."""

@@ -91,6 +91,8 @@ def test_informative_data_agree_with_the_laplace_approximation(setup):
     assert post.covers(factors)[j]
     assert post.lower[j] < result.stiffness_factors[j] < post.upper[j]
     np.testing.assert_allclose(post.mean_loss(5.0, 10.0), 1.0 - post.flat[:, j])
+    # The 30 % loss is many standard deviations above a 10 % threshold: both posteriors are sure of it.
+    assert post.damage_probability(0.1) > 0.99 and result.damage_probability(0.1) > 0.99
     ax = inverse.plot_identification(result, factors, posterior=post).axes[0]
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "posterior mean" in labels and "90 % interval (posterior draws)" in labels
