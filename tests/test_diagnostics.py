@@ -40,14 +40,14 @@ def test_a_good_fit_has_no_findings():
 def test_a_rough_road_the_model_does_not_know_is_reported_not_silently_fitted():
     # Data under a class A road with a 0.01 m/s² sensor floor, identified with the road taken as smooth:
     # the model cannot fit the road-excited response, and the answer must say so.
-    beam = vb.Beam.uniform(n_elements=12, **SMALL_BEAM)
+    beam = vb.Beam.uniform(n_elements=8, **SMALL_BEAM)
     car = vb.HalfCar(**HC_VEHICLE)
     road = vb.iso8608(jax.random.PRNGKey(5), "A", length=40.0, start=-8.0)
-    m = inverse.synthetic_measurement(beam, car, 10.0, 2e-3, road=road, noise=0.0)
+    m = inverse.synthetic_measurement(beam, car, 15.0, 2e-3, road=road, noise=0.0, n_modes=8)
     noisy = inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration + 0.01 * np.asarray(
         jax.random.normal(jax.random.PRNGKey(6), m.vehicle_acceleration.shape)), m.channels, noise=[0.01, 0.003])
-    with pytest.warns(inverse.IdentificationWarning, match=r"χ²/datum .* on pass 0 \(10 m/s\) bounce"):
-        result = inverse.identify(beam, car, [noisy], dt=2e-3, n_modes=12, n_starts=1, max_iter=5, refit=False,
+    with pytest.warns(inverse.IdentificationWarning, match=r"χ²/datum .* on pass 0 \(15 m/s\) bounce"):
+        result = inverse.identify(beam, car, [noisy], dt=2e-3, n_modes=8, n_starts=1, max_iter=5, refit=False,
                                   uncertainty=False, progress=False)
     assert any("bounce" in w for w in result.warnings) and max(result.chi2_per_channel[0]) > CHI2_LIMIT
     assert result.chi2_per_datum[0] == pytest.approx(float(np.mean(result.chi2_per_channel[0])))
