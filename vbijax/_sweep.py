@@ -22,6 +22,7 @@ import hashlib
 import json
 import mmap
 from functools import partial
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import NamedTuple
 
@@ -382,7 +383,7 @@ def sweep(
         args = (factors[idx], speeds[idx] if program.mapped_speed else speeds[0],
                 {k: a[idx] for k, a in vparams.items()}, keys[idx] if program.mapped_road else keys[0])
         args = jax.device_put(args, sharding if len(devs) > 1 else None)
-        return jax.device_get(crossings(*shared, *args, program=program))
+        return crossings(*shared, *args, program=program)
 
     results = _drive_chunks(run, manifest["n_chunks"], n, chunk, n_samples, store_path, progress)
     if jax.process_count() > 1:
@@ -395,21 +396,22 @@ def sweep(
 def _drive_chunks(run, n_chunks: int, n: int, chunk: int, n_samples, store_path, progress: bool):
     """Run this process's chunks not yet in the store, in order; their outputs in memory or the store.
 
-    Returns ``{channel: (n, n_t, …)}`` without a store (else empty: the
-    chunks are in the store). One chunk at a time: a chunk's program already
-    keeps the cores busy, two chunks from two threads measured no faster,
-    and two programs may not overlap safely (jaxlib's batched LAPACK solves of
-    the modal set-up can wait on each other forever; CHANGELOG).
+    A writer thread copies each finished chunk out (and writes it to the
+    store) while this thread computes the next one: the host's copying and
+    writing overlap the computation, never two computations each other. Returns
+    ``{channel: (n, n_t, …)}`` without a store (else empty: the chunks are in
+    the store). Chunks run one at a time: a chunk's program already keeps the
+    cores busy, two programs from two threads measured no faster, and two
+    programs may not overlap safely (jaxlib's batched LAPACK solves of the
+    modal set-up can wait on each other forever; CHANGELOG).
     """
     n_proc, proc = jax.process_count(), jax.process_index()
     mine = [i for i in range(n_chunks) if i % n_proc == proc]
     todo = [i for i in mine if store_path is None or not _chunk_path(store_path, i).exists()]
     results, scratch = {}, {}
-    from tqdm.auto import tqdm
 
-    for i in tqdm(todo, total=len(mine), initial=len(mine) - len(todo), desc="sweep", unit="chunk",
-                  disable=not progress):
-        out = run(i)
+    def finish(i, out):
+        out = jax.device_get(out)
         lo, hi = i * chunk, min((i + 1) * chunk, n)
         if store_path is not None:  # one scratch buffer per channel, reused by every chunk
             dest = {k: scratch.setdefault(k, _buffer(a.shape))[: hi - lo] for k, a in out.items()}
@@ -420,6 +422,21 @@ def _drive_chunks(run, n_chunks: int, n: int, chunk: int, n_samples, store_path,
             _mask_after_end(dest[k], n_samples[lo:hi])
         if store_path is not None:
             _atomic_savez(_chunk_path(store_path, i), **dest)
+
+    from tqdm.auto import tqdm
+
+    with tqdm(total=len(mine), initial=len(mine) - len(todo), desc="sweep", unit="chunk",
+              disable=not progress) as bar, ThreadPoolExecutor(max_workers=1) as writer:
+        pending = None
+        for i in todo:
+            out = jax.block_until_ready(run(i))
+            if pending is not None:
+                pending.result()  # at most one chunk waits to be written
+                bar.update()
+            pending = writer.submit(finish, i, out)
+        if pending is not None:
+            pending.result()
+            bar.update()
     return results
 
 
