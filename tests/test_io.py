@@ -260,3 +260,21 @@ def test_the_runs_own_points_are_saved_as_computed(tmp_path):
     # The same numbers as the histories from the modal coordinates, to rounding.
     np.testing.assert_allclose(result.bridge_acceleration_at_points, result.bridge_acceleration(result.points),
                                rtol=0, atol=1e-12 * float(np.max(np.abs(result.bridge_acceleration_at_points))))
+
+
+def test_the_archive_container_round_trips_and_refuses_other_formats(tmp_path):
+    path = vb.save_archive(tmp_path / "a.npz", "my.format", {"x": np.linspace(0.0, 1.0, 5)}, {"note": "é"},
+                           format_version=2)
+    assert vb.archive_format(path) == "my.format"
+    meta, arrays = vb.load_archive(path, {"my.format": 2})
+    assert meta["note"] == "é" and meta["format_version"] == 2 and "vbijax" in meta["versions"]
+    np.testing.assert_array_equal(arrays["x"], np.linspace(0.0, 1.0, 5))
+    with pytest.raises(vb.ResultFileError, match=r"metadata.format_version: this version reads 1 to 1 of "
+                                                 r"'my.format', got 2"):
+        vb.load_archive(path, {"my.format": 1})
+    with pytest.raises(vb.ResultFileError, match=r"metadata.format: expected 'other', got 'my.format'"):
+        vb.load_archive(path, {"other": 1})
+    bad = tmp_path / "b.npz"
+    np.savez(bad, metadata=np.array('{"format": 3, "format_version": 1}'))
+    with pytest.raises(vb.ResultFileError, match=r"metadata.format: expected a format tag \(text\), got 3"):
+        vb.archive_format(bad)

@@ -166,10 +166,10 @@ def _metadata(path: Path, npz, formats) -> dict:
             raise ValueError("not a JSON object")
     except ValueError as exc:
         raise ResultFileError(f"{path}: metadata: not a JSON object ({exc})") from None
-    if formats is ANY_FORMAT and isinstance(meta.get("format"), str):
-        formats = {meta["format"]: FORMAT_VERSION_LIMIT}
+    if formats is ANY_FORMAT:
+        formats = {meta["format"]: FORMAT_VERSION_LIMIT} if isinstance(meta.get("format"), str) else {}
     if meta.get("format") not in formats:
-        want = " or ".join(repr(f) for f in formats)
+        want = " or ".join(repr(f) for f in formats) or "a format tag (text)"
         raise ResultFileError(f"{path}: metadata.format: expected {want}, got {meta.get('format')!r}")
     newest = formats[meta["format"]]
     version = meta.get("format_version")
