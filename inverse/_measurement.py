@@ -243,6 +243,17 @@ def _lowpass_taps(ratio: float) -> np.ndarray:
     return h / h.sum()
 
 
+def odd_reflection(a, half: int, xp):
+    """``a`` (n, …) extended by ``half`` rows at each end by odd reflection about its end samples.
+
+    Keeps value and slope continuous, so that a filter adds no step at the
+    record's ends. ``xp``: the array module (``numpy`` or ``jax.numpy``).
+    """
+    lo = 2.0 * a[:1] - a[half:0:-1]
+    hi = 2.0 * a[-1:] - a[-2:-half - 2:-1]
+    return xp.concatenate([lo, a, hi], axis=0)
+
+
 def resample(acc, dt_old: float, dt_new: float):
     """Resample ``acc`` (n_t, n_ch) from step ``dt_old`` to the coarser ``dt_new``.
 
@@ -261,11 +272,7 @@ def resample(acc, dt_old: float, dt_new: float):
     if a.shape[0] <= half + 1:
         raise ValueError(f"vehicle_acceleration: {a.shape[0]} samples are too few to resample from {dt_old:g} s "
                          f"to {dt_new:g} s (need > {half + 1})")
-    # Odd reflection about the end samples keeps the value and slope continuous,
-    # so the filter adds no step at the record's ends.
-    pad_lo = 2.0 * a[:1] - a[half:0:-1]
-    pad_hi = 2.0 * a[-1:] - a[-2:-half - 2:-1]
-    padded = np.concatenate([pad_lo, a, pad_hi], axis=0)
+    padded = odd_reflection(a, half, np)
     filtered = np.stack([np.convolve(padded[:, j], h, mode="valid") for j in range(a.shape[1])], axis=1)
     t_old = dt_old * np.arange(a.shape[0])
     m = int(math.floor(t_old[-1] / dt_new + 1e-9)) + 1

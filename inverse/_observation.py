@@ -11,8 +11,8 @@ with ``h`` the logger's filter on the model grid: a zero-phase (delay-
 compensated linear-phase) Blackman-windowed sinc low-pass at the record's
 ``Measurement.cutoff`` (Hz), as the decimation filters of data loggers are;
 no filter (``cutoff=None``: the record holds point samples of the response).
-The history is extended past its ends by odd reflection, which keeps value
-and slope continuous so that the filter adds no step there.
+The history is extended past its ends by odd reflection, as
+``Measurement.resample`` extends a record (``odd_reflection``).
 
 The default model step (``default_model_step``) is chosen for accuracy: the
 largest step that divides every record's step and keeps the accumulated
@@ -29,7 +29,7 @@ from fractions import Fraction
 
 import jax.numpy as jnp
 
-from ._measurement import _lowpass_taps
+from ._measurement import _lowpass_taps, odd_reflection
 
 #: Accumulated phase error (rad) of the vehicle's highest mode over the crossing that the default model step allows.
 PHASE_DRIFT = 0.1
@@ -55,10 +55,7 @@ def observe(history, taps: tuple | None, stride: int, n: int):
     """
     if taps is not None:
         h = jnp.asarray(taps, dtype=history.dtype)
-        half = (h.size - 1) // 2
-        lo = 2.0 * history[:1] - history[half:0:-1]
-        hi = 2.0 * history[-1:] - history[-2:-half - 2:-1]
-        padded = jnp.concatenate([lo, history, hi], axis=0)
+        padded = odd_reflection(history, (h.size - 1) // 2, jnp)
         history = jnp.stack([jnp.convolve(padded[:, c], h, mode="valid") for c in range(history.shape[1])], axis=1)
     return history[::stride][:n]
 

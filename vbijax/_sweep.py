@@ -8,9 +8,10 @@ with ``f`` one ``vbijax.simulate`` that keeps only the requested channels,
 the same program a user's own ``jax.jit(jax.vmap(vb.simulate))`` runs (its
 batching rule, ``vbijax._batching``). The chunk's batch axis is sharded over
 the local devices; chunks run one after the other (one chunk's program
-already keeps the cores busy, see ``_drive_chunks``). With ``store=PATH`` each finished chunk is written atomically (temporary
-file + rename) beside a manifest of the inputs, so an interrupted sweep
-resumes where it stopped and ends bit-identical to an uninterrupted one. In
+already keeps the cores busy, see ``_drive_chunks``). With ``store=PATH``
+each finished chunk is written atomically (temporary file + rename) beside a
+manifest of the inputs, so an interrupted sweep resumes where it stopped and
+ends bit-identical to an uninterrupted one. In
 a multi-process job (``jax.distributed.initialize()``) process ``p`` of ``P``
 runs chunks ``p, p + P, …`` into the shared store.
 """
