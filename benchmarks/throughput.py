@@ -4,8 +4,8 @@ Verification half car (Locke) on the 21.3 m, 50-element beam, ξ = 3 %, class A 
 Δt = 1 ms, 2 731 samples, float64, a batch of damage scenarios (random EI
 factors in [0.7, 1]). Prints a Markdown table:
 
-* crossings/s through ``jax.vmap(vb.simulate)`` and through ``vb.sweep``,
-  with all 99 bridge modes and with 12 modes (the truncated basis);
+* crossings/s through ``jax.jit(jax.vmap(vb.simulate))`` and through ``vb.sweep``,
+  with the defaults (``n_modes="auto"`` with the static correction) and with all modes;
 * one warm crossing, first compile, gradient over the 50 factors / forward;
 * the dense NumPy reference (``benchmarks/numpy_reference.py``) and the speed-up.
 
@@ -62,8 +62,10 @@ def main(argv=None):
                           bridge_points=[HALF_BEAM["length"] / 2])
         return res.vehicle_acceleration, res.bridge_acceleration_at_points[:, 0]
 
-    for n_modes in (None, 12):
-        label = "all 99 modes" if n_modes is None else f"{n_modes} modes"
+    n_free = int(beam.free_dofs.size)
+    for n_modes in ("auto", None):
+        label = (f"all {n_free} modes" if n_modes is None else
+                 f"default: auto ({vb.auto_n_modes(beam, 1e-3)} modes, static correction)")
         t0 = time.perf_counter()
         single = jax.jit(lambda f: crossing(f, n_modes))
         jax.block_until_ready(single(factors[0]))
@@ -100,7 +102,8 @@ def main(argv=None):
 
         t_np = time_numpy(3)
         print(f"\nNumPy dense reference: {t_np:.2f} s per crossing ({1 / t_np:.2f} crossings/s); "
-              f"speed-up of vmap: {rows[0][1] * t_np:.0f}× (all modes), {rows[1][1] * t_np:.0f}× (12 modes)")
+              f"speed-up: vmap {rows[0][1] * t_np:.0f}×, sweep {rows[0][2] * t_np:.0f}× (defaults); "
+              f"vmap {rows[1][1] * t_np:.0f}× (all modes)")
 
 
 if __name__ == "__main__":

@@ -34,10 +34,6 @@ from ._unknowns import RoadEstimate, VehicleEstimate
 #: unknown per element the verification half-car's three noisy passes fit to χ²/datum ≈ 1.05–1.12,
 #: where ten quadratic B-splines cannot represent a 2.5 m zone.
 DEFAULT_REGULARISATION = Regularisation(l2=25.0, tv=20.0, l1=50.0)
-#: Bridge modes of the identification model with ``n_modes="auto"``: with 12 modes the truncation
-#: error of the static deflection near the supports is fitted by spurious losses of about 20 % in the
-#: end elements; with 24 it stays near the 5 % zone threshold.
-DEFAULT_N_MODES = 24
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,9 +47,9 @@ class ModelSettings:
     resampled to it. ``None`` (default): the largest step that divides every
     record's step and keeps the phase drift of the vehicle's highest mode
     over the crossing within ``inverse._observation.PHASE_DRIFT`` rad.
-    ``n_modes``: bridge modes kept; ``"auto"`` (default) keeps
-    ``DEFAULT_N_MODES`` (24), or every mode of a beam with fewer free DOFs;
-    ``None`` keeps all modes. ``integrator`` (default ``vbijax.HHT()``) and
+    ``n_modes``: bridge modes kept; ``"auto"`` (default) the rule of
+    ``vbijax.simulate`` (``vbijax.auto_n_modes`` at the model step), with
+    the static correction for the modes left out; ``None`` keeps all modes. ``integrator`` (default ``vbijax.HHT()``) and
     ``contact`` (default ``vbijax.LinearContact()``) as in ``vbijax.simulate``.
     """
 
@@ -76,11 +72,12 @@ class ModelSettings:
             raise ValueError(f"model.contact: must be a vb.LinearContact or vb.SmoothContact, "
                              f"got {type(self.contact).__name__}")
 
-    def modes(self, beam: vb.Beam) -> int | None:
-        """The number of bridge modes for ``beam`` (``None``: all), checked against its free DOFs."""
+    def modes(self, beam: vb.Beam, dt: float) -> int | None:
+        """The number of bridge modes for ``beam`` at the model step ``dt`` (s) (``None``: all),
+        checked against its free DOFs."""
         n_free = int(beam.free_dofs.size)
         if self.n_modes == "auto":
-            return min(DEFAULT_N_MODES, n_free)
+            return vb.auto_n_modes(beam, dt)
         if self.n_modes is not None and self.n_modes > n_free:
             raise ValueError(f"model.n_modes: must be <= {n_free} (free DOFs of the beam), got {self.n_modes}")
         return self.n_modes
@@ -277,7 +274,7 @@ def build_problem(
     uniq, index = _distinct(items)
     length = float(beam.length)
     dt = model.step(measurements, items, length)
-    n_modes = model.modes(beam)
+    n_modes = model.modes(beam, dt)
     passes, records, sigmas, known = _passes(measurements, items, index, dt, length, misfit)
     max_offset = max(float(np.max(np.asarray(v.offsets(), float))) for v in uniq)
     known_road, road_estimate, stations = _road(road, measurements, items, length, max_offset)

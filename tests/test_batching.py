@@ -55,7 +55,7 @@ def test_loop_runs_with_the_scenarios_last(case):
     """The compiled time loop of a vmap carries its state as (…, n_scenarios): the batching rule is used."""
     beam, veh, factors = case
     text = jax.jit(jax.vmap(lambda f: _acc(beam, veh, f))).lower(factors).compile().as_text()
-    n_modes = beam.free_dofs.size
+    n_modes = vb.auto_n_modes(beam, 2e-3)
     loops = [line for line in text.splitlines() if " while(" in line]
     # The time loop's carry: the bridge rows [q; q̇; q̈; f_q] of the five scenarios, scenarios last.
     assert any(f"f64[4,{n_modes},5]" in line for line in loops)

@@ -21,7 +21,8 @@ def test_sprung_mass_matches_yang_closed_form(qc_beam):
     # neglected interaction is O(1e-5) and the time-discretisation phase error
     # (ω_v Δt)²/12 per radian is ~3e-5.
     mass, k = 1.2, 500.0
-    res = vb.simulate(qc_beam, vb.SprungMass(mass, k), speed=10.0, dt=1e-3, integrator=vb.Newmark(), n_modes=1)
+    res = vb.simulate(qc_beam, vb.SprungMass(mass, k), speed=10.0, dt=1e-3, integrator=vb.Newmark(), n_modes=1,
+                      static_correction=False)
     t = np.asarray(res.t)
     ref = yang_sprung_mass_acceleration(t, length=25.0, EI=2.75e10 * 0.12, m_beam=4800.0, mass=mass, stiffness=k,
                                         speed=10.0)

@@ -41,6 +41,9 @@ def test_round_trip_is_exact(saved):
     for name in array_fields():
         if name in _io.POINT_ARRAYS:
             continue
+        if getattr(result, name) is None:  # an optional array the run did not produce
+            assert getattr(back, name) is None, name
+            continue
         a, b = np.asarray(getattr(result, name)), getattr(back, name)
         assert b.dtype == np.float64 and b.shape == a.shape, name
         np.testing.assert_array_equal(b, a, err_msg=name)
@@ -239,6 +242,9 @@ def test_float32_runs_round_trip(tmp_path):
     assert vb.load_metadata(path)["precision"] == "float32"
     back = vb.load_result(path)
     for name in array_fields():
+        if getattr(result, name) is None:  # an optional array the run did not produce
+            assert getattr(back, name) is None, name
+            continue
         # The output points are positions given to the run, kept as given (float64).
         assert getattr(back, name).dtype == (np.float64 if name == "points" else np.float32), name
         np.testing.assert_array_equal(getattr(back, name), getattr(result, name))

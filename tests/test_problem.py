@@ -59,15 +59,15 @@ def test_model_settings_name_the_bad_field(field, value, message):
         inverse.ModelSettings(**{field: value})
 
 
-def test_auto_modes_keep_24_or_every_mode_of_a_smaller_beam():
-    # 8 elements of a simply supported beam have 16 free DOFs, fewer than the default 24 modes.
+def test_auto_modes_follow_simulate_and_an_int_is_checked_against_the_beam():
+    # The rule itself is tested in test_modal_basis; here: identify uses the same one, at the model step.
     small = vb.Beam.uniform(n_elements=8, **SMALL_BEAM)
-    large = vb.Beam.uniform(n_elements=20, **SMALL_BEAM)
-    assert inverse.ModelSettings().modes(small) == 16
-    assert inverse.ModelSettings().modes(large) == inverse._problem.DEFAULT_N_MODES == 24
-    assert inverse.ModelSettings(n_modes=None).modes(small) is None
+    large = vb.Beam.uniform(n_elements=50, **SMALL_BEAM)
+    assert inverse.ModelSettings().modes(small, 1e-3) == vb.auto_n_modes(small, 1e-3)
+    assert inverse.ModelSettings().modes(large, 5e-4) == vb.auto_n_modes(large, 5e-4) == 19
+    assert inverse.ModelSettings(n_modes=None).modes(small, 1e-3) is None
     with pytest.raises(ValueError, match="model.n_modes: must be <= 16"):
-        inverse.ModelSettings(n_modes=24).modes(small)
+        inverse.ModelSettings(n_modes=24).modes(small, 1e-3)
 
 
 def test_the_problem_holds_each_pass_on_the_model_grid(small_beam, hc_vehicle, small_record):
@@ -77,7 +77,7 @@ def test_the_problem_holds_each_pass_on_the_model_grid(small_beam, hc_vehicle, s
     assert small_record.cutoff is None and p.dt == 1e-3 and info.stride == 2 and info.taps is None
     crossing = inverse.crossing_time(small_beam.length, hc_vehicle, small_record.speed)
     assert info.n == vb.step_count(crossing, 1e-3) // 2 + 1 and p.records[0].shape == (info.n, 2)
-    assert p.noise_known == (True,) and p.n_modes == 24
+    assert p.noise_known == (True,) and p.n_modes == vb.auto_n_modes(small_beam, 1e-3)
     np.testing.assert_array_equal(p.sigmas[0], small_record.noise)
     # The default basis is one factor per element in (0.05, 1]; the default prior has a sparsity weight.
     assert p.basis.kind == "elements" and p.basis.lower == 0.05

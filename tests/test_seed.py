@@ -21,7 +21,7 @@ def test_seed_dft_table(quarter_car_hht):
 
 def test_quarter_car_matches_vbi2d(qc_beam, reference):
     res = vb.simulate(qc_beam, vb.SprungMass(mass=1200.0, stiffness=5e5), speed=10.0, dt=1e-3,
-                      integrator=vb.Newmark(beta=0.25, gamma=0.5))
+                      integrator=vb.Newmark(beta=0.25, gamma=0.5), n_modes=None)
     np.testing.assert_allclose(res.t, reference["t"], atol=1e-12)
     np.testing.assert_allclose(res.axle_position[:, 0], reference["x_front"], atol=1e-9)
     pairs = {

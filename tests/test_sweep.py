@@ -259,7 +259,7 @@ def test_gradient_memory_is_bounded_by_checkpointing():
 
     def grad_temp_bytes(checkpoint_every):
         def loss(f):
-            res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=2.73, dt=1e-3,
+            res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=2.73, dt=1e-3, n_modes=None,
                               checkpoint_every=checkpoint_every)
             return jnp.sum(res.vehicle_acceleration**2)
 

@@ -156,8 +156,8 @@ def _identify_parser(sub) -> None:
                           "compared at its own times; a finer one is resampled); default: the step of "
                           "inverse.identify's accuracy rule")
     ide.add_argument("--n-modes", type=_positive_int, metavar="N",
-                     help="bridge modes in the model (default: the scenario's n_modes, else 24, or all of "
-                          "a smaller beam)")
+                     help="bridge modes in the model (default: the scenario's n_modes, whose default "
+                          "'auto' is vbijax.auto_n_modes at the model step)")
     _fit_arguments(ide)
 
 
@@ -357,7 +357,7 @@ def _identify(args) -> None:
     truth = np.asarray(beam.stiffness_factors, float)
     healthy = beam.with_stiffness_factors(np.ones(beam.n_elements))
     options = {
-        "dt": args.dt, "n_modes": args.n_modes or scenario.n_modes or "auto", "misfit": args.misfit,
+        "dt": args.dt, "n_modes": scenario.n_modes if args.n_modes is None else args.n_modes, "misfit": args.misfit,
         "band": list(args.band) if args.band else None, "optimizer": args.optimizer, "max_iter": args.max_iter,
         "n_starts": args.n_starts, "threshold": args.threshold, "level": args.level,
         "uncertainty": not args.no_uncertainty, "vehicle_estimate": args.estimate_vehicle, "speed": speed,

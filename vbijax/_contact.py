@@ -102,33 +102,34 @@ class SmoothContact(ContactLaw):
         return self.smoothing_length * (z + jnp.log(-jnp.expm1(-z)))
 
 
-def solve_axle_forces(law, s0, sdot0, coupling, kappa_s, kappa_v, k, c, delta_s, guess):
+def solve_axle_forces(law, s0, sdot0, d_s, d_v, k, c, delta_s, guess):
     """Tyre forces ``P`` (n_axles,) that satisfy the contact law within a time step.
 
     Inside an implicit step the gap responds linearly to the forces,
-    ``s = s0 − κ_s S P`` and ``ṡ = ṡ0 − κ_v S P``, with ``S = Gᵀ A⁻¹ G`` the
-    (n_axles, n_axles) flexibility of the coupled system seen from the
-    contact points (physical axes first, any batch axes last, as in
-    ``vbijax._small``). This solves ``P = law(δ_s + s, ṡ)``: exactly in one linear
-    solve for the linear law, by ``law.iterations`` Newton steps from
-    ``guess`` for the smooth one. Returns ``(P, s, ṡ, residual)``.
+    ``s = s0 − D_s P`` and ``ṡ = ṡ0 − D_v P``, with ``D_s = κ_s S`` and
+    ``D_v = κ_v S`` for ``S = Gᵀ A⁻¹ G`` the (n_axles, n_axles) flexibility
+    of the coupled system seen from the contact points (plus the static
+    correction's quasi-static part, ``CoupledSystem.flexibilities``;
+    physical axes first, any batch axes last, as in ``vbijax._small``).
+    This solves ``P = law(δ_s + s, ṡ)``: exactly in one linear solve for the
+    linear law, by ``law.iterations`` Newton steps from ``guess`` for the
+    smooth one. Returns ``(P, s, ṡ, residual)``.
     """
-    eye = eye_like(coupling)
+    eye = eye_like(d_s)
     if law.linear:
-        d = k * kappa_s + c * kappa_v
-        p = solve_small(eye + d[:, None] * coupling, law.force(delta_s + s0, sdot0, k, c))
-        s, sdot = s0 - kappa_s * (matvec(coupling, p)), sdot0 - kappa_v * (matvec(coupling, p))
+        p = solve_small(eye + k[:, None] * d_s + c[:, None] * d_v, law.force(delta_s + s0, sdot0, k, c))
+        s, sdot = s0 - matvec(d_s, p), sdot0 - matvec(d_v, p)
         return p, s, sdot, jnp.zeros(s0.shape[1:], s0.dtype)
 
     def residual(p):
-        s = s0 - kappa_s * (matvec(coupling, p))
-        sdot = sdot0 - kappa_v * (matvec(coupling, p))
+        s = s0 - matvec(d_s, p)
+        sdot = sdot0 - matvec(d_v, p)
         return p - law.force(delta_s + s, sdot, k, c), s, sdot
 
     def newton(_, p):
         r, s, sdot = residual(p)
         tk, tc = law.tangent(delta_s + s, sdot, k, c)
-        return p - solve_small(eye + (tk * kappa_s + tc * kappa_v)[:, None] * coupling, r)
+        return p - solve_small(eye + tk[:, None] * d_s + tc[:, None] * d_v, r)
 
     p = jax.lax.fori_loop(0, law.iterations, newton, guess)
     r, s, sdot = residual(p)

@@ -231,7 +231,11 @@ class _AlphaMethod(Integrator):
 
         phi_c = system.contact_modes(drive)  # (n_axles, n_modes)
         gap0, rate0, s_bridge = system.predicted_gap(phi_c, drive, stepper.inv_bridge, x_bridge[:2], x_vehicle[:2])
-        p, gap, res = system.solve_forces(s_bridge, stepper, gap0, rate0, a1 * ks, a1 * kv, state.p)
+        d_s, d_v = system.flexibilities(s_bridge, stepper, drive, a1 * ks, a1 * kv)
+        if "flexibility" in drive:
+            # The rate's backward difference needs the left-out modes' deflection at the step's start.
+            rate0 = rate0 + matvec(rpad(drive["flexibility_before"], d_s.ndim), state.p) / stepper.dt
+        p, gap, res = system.solve_forces(d_s, d_v, gap0, rate0, state.p)
         fq = system.bridge_forces(phi_c, p)
         vehicle = x_vehicle + rpad(k3[:, None], nd) * matvec(stepper.vehicle_gain, p)[None]
         return State(x_bridge + stepper.bridge_force_gain * fq[None], vehicle, p, gap, res)

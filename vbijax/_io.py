@@ -33,6 +33,8 @@ FORMAT_VERSION_LIMIT = 2**31
 _STATIC = ("n_elements", "dof_names")
 POINT_ARRAYS = ("points", "bridge_displacement_at_points", "bridge_velocity_at_points",
                 "bridge_acceleration_at_points")
+#: Result arrays present only in some runs (the static correction's), saved when present.
+OPTIONAL_ARRAYS = ("residual_flexibility",)
 
 
 class ResultFileError(ValueError):
@@ -42,7 +44,7 @@ class ResultFileError(ValueError):
 def _array_fields() -> tuple[str, ...]:
     from ._simulate import Result
 
-    return tuple(f.name for f in dataclasses.fields(Result) if f.name not in _STATIC + POINT_ARRAYS)
+    return tuple(f.name for f in dataclasses.fields(Result) if f.name not in _STATIC + POINT_ARRAYS + OPTIONAL_ARRAYS)
 
 
 def _versions() -> dict:
@@ -124,6 +126,8 @@ def save_result(path, result, scenario=None, *, points=None, metadata: dict | No
     dtypes = {str(a.dtype) for a in arrays.values()}
     if dtypes not in ({"float64"}, {"float32"}):
         raise ValueError(f"result: arrays must all be float64 or all float32, got {sorted(dtypes)}")
+    arrays.update({name: np.asarray(getattr(result, name)) for name in OPTIONAL_ARRAYS
+                   if getattr(result, name) is not None})
     pts = _points(result, scenario, points)
     arrays["points"] = pts
     if result.points is not None and np.array_equal(pts, np.asarray(result.points)):
@@ -239,6 +243,8 @@ def _shapes(meta, arrays) -> dict:
     n_dof = 2 * (meta["n_elements"] + 1)
     shapes = {"t": (n_t,), "length": (), "static_load": (n_a,), "modal_stiffness": (n_m,),
               "mode_shapes": (n_dof, n_m), "contact_residual": (n_t,)}
+    if "residual_flexibility" in arrays:
+        shapes["residual_flexibility"] = (n_dof, n_dof)
     for name in ("axle_position", "contact_force", "contact_displacement", "road_elevation"):
         shapes[name] = (n_t, n_a)
     for name in ("vehicle_displacement", "vehicle_velocity", "vehicle_acceleration"):
@@ -270,6 +276,8 @@ def load_result(path):
         if precision not in ("float64", "float32"):
             raise ResultFileError(f"{path}: metadata.precision: must be 'float64' or 'float32', got {precision!r}")
         arrays = {name: _read(path, npz, name, np.dtype(precision)) for name in _array_fields()}
+        arrays.update({name: _read(path, npz, name, np.dtype(precision)) for name in OPTIONAL_ARRAYS
+                       if name in npz.files})
     for name, shape in _shapes(meta, arrays).items():
         if arrays[name].shape != shape or -1 in shape:
             raise ResultFileError(f"{path}: {name}: expected shape {shape} from the other arrays and the "

@@ -44,7 +44,7 @@ from ._scenario_tables import (
     vehicle_config,
     vehicle_dofs,
 )
-from ._schema import MISSING, ScenarioError, Table, join
+from ._schema import MISSING, ScenarioError, Table, join, what
 from ._vehicle import axle_travel, exit_time, step_count
 
 
@@ -70,7 +70,7 @@ class Scenario:
     approach_length: float
     dt: float
     duration: float | None
-    n_modes: int | None
+    n_modes: int | str | None
     gravity: float
     road: object
     integrator: object
@@ -189,7 +189,7 @@ class Crossing:
     dt: float
     duration: float | None
     n_steps: int
-    n_modes: int | None
+    n_modes: int | str | None
     gravity: float
     precision: str
 
@@ -209,10 +209,22 @@ def read_crossing(data: Mapping) -> Crossing:
     return Crossing(
         top=top, beam=beam_cfg, vehicle=vehicle_cfg, speed=speed, acceleration=acceleration, approach=approach,
         events=events, dt=dt, duration=duration, n_steps=step_count(t_end, dt),
-        n_modes=top.integer("n_modes", None, ge=1, le=n_dof_beam),
+        n_modes=_n_modes(top, n_dof_beam),
         gravity=top.number("gravity", 9.81, gt=0, unit="m/s^2"),
         precision=top.choice("precision", ("float64", "float32"), "float64"),
     )
+
+
+def _n_modes(top: Table, n_dof_beam: int) -> int | str | None:
+    """``n_modes``: an integer in [1, n_dof], ``"auto"`` (the default, as in ``vbijax.simulate``) or
+    ``"all"`` (returned as ``None``, simulate's spelling)."""
+    value = top.raw("n_modes", "auto")
+    if value in ("auto", "all"):
+        return None if value == "all" else value
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= n_dof_beam:
+        raise ScenarioError(top.key("n_modes"), f"must be an integer in [1, {n_dof_beam}], 'auto' or 'all'; "
+                                                f"got {what(value)}")
+    return value
 
 
 def _vehicles(top: Table) -> tuple:
@@ -256,7 +268,8 @@ def finish_scenario(data: Mapping, crossing: Crossing, travel, base_dir, source,
     memory = _run_memory(c, road_cfg, profile, check_memory)
     config = {
         "title": data.get("title", ""), "description": data.get("description", ""), "beam": c.beam,
-        "vehicle": c.vehicle, "dt": c.dt, "duration": c.duration, "n_modes": c.n_modes, "gravity": c.gravity,
+        "vehicle": c.vehicle, "dt": c.dt, "duration": c.duration,
+        "n_modes": "all" if c.n_modes is None else c.n_modes, "gravity": c.gravity,
         "precision": c.precision,
         "road": road_cfg, "integrator": integ_cfg, "contact": contact_cfg, "outputs": outputs_cfg,
     }
@@ -270,7 +283,7 @@ def finish_scenario(data: Mapping, crossing: Crossing, travel, base_dir, source,
                                "n_stations": int(profile[0].size)}
     beam, vehicle, road, integrator, contact = _build(config, profile)
     n_free = int(beam.free_dofs.size)
-    if c.n_modes is not None and c.n_modes > n_free:
+    if isinstance(c.n_modes, int) and c.n_modes > n_free:
         raise ScenarioError("n_modes", f"must be an integer in [1, {n_free}] (the beam's free DOFs), got {c.n_modes}")
     return Scenario(
         config=config, beam=beam, vehicle=vehicle, speed=c.speed, acceleration=c.acceleration or 0.0,
@@ -290,7 +303,7 @@ def _run_memory(crossing: Crossing, road_cfg: dict, profile, check: bool) -> int
         n_road = road_samples(road_cfg)
     elif profile is not None:
         n_road = profile[0].size
-    n_modes = c.n_modes or n_dof_beam
+    n_modes = c.n_modes if isinstance(c.n_modes, int) else n_dof_beam  # "auto" keeps at most all of them
     terms = memory_terms(c.n_steps, n_modes, n_dof_beam, sum(vehicle_dofs(v) for v in vehicles),
                          sum(len(axle_offsets(v)) for v in vehicles), n_road)
     return check_run_memory(terms, c.n_steps, n_modes) if check else sum(terms.values())

@@ -27,6 +27,8 @@ from ._beam import Beam, hermite, interpolate, locate, undamaged_eigen
 from ._xla_flags import small_loops
 from ._contact import ContactLaw, LinearContact, solve_axle_forces
 from ._integrator import HHT, Integrator, equilibrium_acceleration
+from ._modal_basis import resolve_n_modes
+from ._residual_flexibility import at_contacts, residual_deflection, residual_flexibility
 from ._road import Profile
 from ._small import matvec, rpad
 from ._vehicle import MovingForce, MovingVehicle, Vehicle, exit_time, step_count
@@ -47,7 +49,7 @@ def _block_diag(mats):
     jax.tree_util.register_dataclass,
     data_fields=["bridge_stiffness", "bridge_damping", "mode_shapes", "length", "vehicle_mass", "vehicle_damping",
                  "vehicle_stiffness", "contact_matrix", "tyre_stiffness", "tyre_damping", "static_load",
-                 "static_compression", "law"],
+                 "static_compression", "law", "residual_flexibility"],
     meta_fields=["n_elements", "solved", "forced"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -59,7 +61,9 @@ class CoupledSystem:
     block-diagonal (n_v, n_v) matrices and ``contact_matrix`` (n_axles, n_v).
     Tyres per axle: stiffness, damping, static load P_s and compression δ_s.
     ``solved``/``forced``: axles whose force follows the contact law, and
-    prescribed moving forces.
+    prescribed moving forces. ``residual_flexibility`` (n_dof, n_dof) m/N:
+    that of the modes left out of a truncated basis, for the static
+    correction (``vbijax._residual_flexibility``), or ``None``.
     """
 
     bridge_stiffness: jax.Array
@@ -78,6 +82,7 @@ class CoupledSystem:
     n_elements: int
     solved: tuple
     forced: tuple
+    residual_flexibility: jax.Array | None = None
 
     @property
     def n_vehicle_dof(self) -> int:
@@ -135,30 +140,46 @@ class CoupledSystem:
         """Generalised tyre forces on the bridge modes, ``−Σ_axles φ(x_c) P`` (total, static part included)."""
         return jnp.sum(phi_c * (-p)[:, None], axis=0)  # negated inside the reduction, not after it
 
-    def solve_forces(self, s_mat, stepper, gap0, rate0, kappa_s, kappa_v, guess):
-        """Tyre forces of the step; ``gap0``/``rate0`` are those with P = 0 added, ``s_mat``
-        the bridge's flexibility at the contact points (see ``predicted_gap``)."""
-        if self.n_vehicle_dof:
-            s_mat = s_mat + stepper.flex_vehicle
+    def flexibilities(self, s_bridge, stepper, drive, kappa_s, kappa_v):
+        """``(D_s, D_v)`` (n_axles, n_axles, *batch): how the step's gap and its rate respond
+        to the new tyre forces, ``s = s₀ − D_s P`` and ``ṡ = ṡ₀ − D_v P``.
+
+        ``D_s = κ_s S`` and ``D_v = κ_v S`` with ``S`` the flexibility of the
+        bridge modes and the vehicles at the contact points. With the static
+        correction the left-out modes add their quasi-static deflection
+        ``−R_c P`` at the new time, and its backward difference to the rate:
+        ``D_s += R_c``, ``D_v += R_c/Δt``.
+        """
+        s = s_bridge + stepper.flex_vehicle if self.n_vehicle_dof else s_bridge
+        d_s, d_v = kappa_s * s, kappa_v * s
+        if "flexibility" not in drive:
+            return d_s, d_v
+        r = rpad(drive["flexibility"], s.ndim)
+        return d_s + r, d_v + r / stepper.dt
+
+    def solve_forces(self, d_s, d_v, gap0, rate0, guess):
+        """Tyre forces of the step; ``gap0``/``rate0`` are those with P = 0 added, ``d_s``/``d_v``
+        their response to the forces (``flexibilities``)."""
         solved, forced = np.asarray(self.solved, int), np.asarray(self.forced, int)
         if not forced.size:
             # Every axle follows the contact law: no index gathers or scatters in the step.
             p, gap, _, res = solve_axle_forces(
-                self.law, gap0, rate0, s_mat, kappa_s, kappa_v, self.tyre_stiffness, self.tyre_damping,
+                self.law, gap0, rate0, d_s, d_v, self.tyre_stiffness, self.tyre_damping,
                 self.static_compression, guess)
             return p, gap, res
         p = self.static_load
         pf = self.static_load[forced]
-        gap0 = gap0 - kappa_s * matvec(s_mat[:, forced], pf)
-        rate0 = rate0 - kappa_v * matvec(s_mat[:, forced], pf)
+        gap0 = gap0 - matvec(d_s[:, forced], pf)
+        rate0 = rate0 - matvec(d_v[:, forced], pf)
         if not solved.size:
             return p, gap0, jnp.zeros(gap0.shape[1:], gap0.dtype)
+        sub = np.ix_(solved, solved)
         ps, gs, _, res = solve_axle_forces(
-            self.law, gap0[solved], rate0[solved], s_mat[np.ix_(solved, solved)], kappa_s, kappa_v,
+            self.law, gap0[solved], rate0[solved], d_s[sub], d_v[sub],
             self.tyre_stiffness[solved], self.tyre_damping[solved], self.static_compression[solved], guess[solved],
         )
         p = p.at[solved].set(ps)
-        gap = (gap0 - kappa_s * matvec(s_mat[:, solved], ps)).at[solved].set(gs)
+        gap = (gap0 - matvec(d_s[:, solved], ps)).at[solved].set(gs)
         return p, gap, res
 
 
@@ -168,7 +189,7 @@ class CoupledSystem:
                  "contact_force", "contact_displacement", "road_elevation", "modal_displacement",
                  "modal_velocity", "modal_acceleration", "modal_stiffness", "mode_shapes", "length", "static_load",
                  "contact_residual", "points", "bridge_displacement_at_points", "bridge_velocity_at_points",
-                 "bridge_acceleration_at_points"],
+                 "bridge_acceleration_at_points", "residual_flexibility"],
     meta_fields=["n_elements", "dof_names"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -190,6 +211,11 @@ class Result:
     computed inside the time loop; ``None`` in a result built without them).
     Accelerations are in equilibrium at each output time unless
     ``simulate(..., acceleration_output="algorithmic")``.
+    ``residual_flexibility`` (n_dof, n_dof) m/N: that of the modes left out
+    when the run used the static correction, else ``None``; displacements
+    (at the contacts, at ``points`` and from ``bridge_displacement``)
+    include their quasi-static part, velocities and accelerations are the
+    kept modes'.
     """
 
     t: Float[Array, " n_t"]
@@ -214,6 +240,7 @@ class Result:
     bridge_displacement_at_points: Float[Array, "n_t n_points"] | None = None
     bridge_velocity_at_points: Float[Array, "n_t n_points"] | None = None
     bridge_acceleration_at_points: Float[Array, "n_t n_points"] | None = None
+    residual_flexibility: Float[Array, "n_dof n_dof"] | None = None
 
     def _field(self, modal, x):
         x_arr = jnp.atleast_1d(jnp.asarray(x, self.t.dtype))
@@ -223,8 +250,18 @@ class Result:
 
     def bridge_displacement(self, x: Float[ArrayLike, ""] | Float[ArrayLike, " n_points"]
                             ) -> Float[Array, " n_t"] | Float[Array, "n_t n_points"]:
-        """Total beam deflection (m, static sag included) at ``x`` (m): (n_t,) or (n_t, len(x))."""
-        return self._field(self.modal_displacement, x)
+        """Total beam deflection (m, static sag included) at ``x`` (m): (n_t,) or (n_t, len(x)).
+
+        With the static correction, the modes' part plus the left-out modes'
+        quasi-static deflection ``−Σ_a R(x, x_a) P_a`` (``vbijax._residual_flexibility``).
+        """
+        out = self._field(self.modal_displacement, x)
+        if self.residual_flexibility is None:
+            return out
+        x_arr = jnp.atleast_1d(jnp.asarray(x, self.t.dtype))
+        extra = residual_deflection(self.residual_flexibility, x_arr, self.axle_position, self.contact_force,
+                                    self.length, self.n_elements)
+        return out + (extra[:, 0] if jnp.ndim(x) == 0 else extra)
 
     def bridge_velocity(self, x: Float[ArrayLike, ""] | Float[ArrayLike, " n_points"]
                         ) -> Float[Array, " n_t"] | Float[Array, "n_t n_points"]:
@@ -303,9 +340,16 @@ def _drive(beam, moving, road, t):
     return x, {"element": elem, "shape": shape, "road": r, "road_rate": rd}
 
 
-def build_system(beam: Beam, moving, contact, gravity, n_modes, undamaged=None) -> CoupledSystem:
-    """Assemble the coupled system (traceable); ``undamaged`` as ``vbijax._beam.undamaged_eigen`` gives it."""
+def build_system(beam: Beam, moving, contact, gravity, n_modes, undamaged=None, static_correction=False
+                 ) -> CoupledSystem:
+    """Assemble the coupled system (traceable); ``undamaged`` as ``vbijax._beam.undamaged_eigen`` gives it.
+
+    ``static_correction``: keep the residual flexibility of the modes left
+    out (when ``n_modes`` truncates the basis; with all modes it is zero).
+    """
     omega, phi = beam._modes(n_modes, undamaged=undamaged)
+    truncated = phi.shape[1] < beam.free_dofs.size
+    residual = residual_flexibility(beam, phi) if static_correction and truncated else None
     alpha_r, beta_r = beam._rayleigh_coefficients(undamaged)
     lins = [mv.vehicle.as_linear() for mv in moving]
     loads, solved, forced, a0 = [], [], [], 0
@@ -327,6 +371,7 @@ def build_system(beam: Beam, moving, contact, gravity, n_modes, undamaged=None) 
         _block_diag([l.mass for l in lins]), _block_diag([l.damping for l in lins]),
         _block_diag([l.stiffness for l in lins]), lmat, k, jnp.concatenate([l.tyre_damping for l in lins]),
         load, contact.static_compression(load, k), contact, beam.n_elements, tuple(solved), tuple(forced),
+        residual,
     )
 
 
@@ -361,7 +406,8 @@ def _cast(tree, dtype):
     return jax.tree_util.tree_map(cast, tree)
 
 
-def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes, dtype=None, undamaged=None):
+def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes, dtype=None, undamaged=None,
+            static_correction=False):
     """Everything the time loop needs, built once outside it (traceable).
 
     The modal decomposition and the static start are always computed in
@@ -369,12 +415,20 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
     modal coordinates and equilibrium-relative vehicle DOFs are well scaled,
     whereas a float32 eigensolve of the beam would not resolve mode 1).
     ``undamaged``: the undamaged beam's eigenpairs where already at hand
-    (``vbijax._beam.undamaged_eigen``), else computed here.
+    (``vbijax._beam.undamaged_eigen``), else computed here. With
+    ``static_correction`` and a truncated basis, the drive also holds the
+    left-out modes' flexibility between the contact points at each step,
+    ``R_c`` (n_axles, n_axles), gathered here for the whole run.
     Returns ``(system, stepper, state0, rest, t, x, drive)``.
     """
-    system = build_system(beam, moving, contact, gravity, n_modes, undamaged)
+    system = build_system(beam, moving, contact, gravity, n_modes, undamaged, static_correction)
     t = dt * jnp.arange(n_steps + 1)
     x, drive = _drive(beam, moving, road, t)
+    if system.residual_flexibility is not None:
+        flex = at_contacts(system.residual_flexibility, drive["element"], drive["shape"])
+        # Entry j holds R_c at t_{j-1}, the step's start; at t₀ the bridge is undeformed (no left-out deflection).
+        zero = 0.0 * flex[:1]
+        drive = {**drive, "flexibility": flex, "flexibility_before": jnp.concatenate([zero, zero, flex[1:-1]])}
     first = jax.tree_util.tree_map(lambda a: a[0], drive)
     rest = jax.tree_util.tree_map(lambda a: a[1:], drive)
     stepper = integrator.factorise(system, dt)
@@ -460,13 +514,15 @@ def check_acceleration_output(value) -> str:
 
 
 @partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
-                                   "acceleration_output"))
+                                   "acceleration_output", "static_correction"))
 def _run(beam, moving, road, contact, dt, gravity, undamaged, points, *, integrator, n_steps, n_modes, dtype=None,
-         checkpoint_every=None, acceleration_output="equilibrium") -> Result:
+         checkpoint_every=None, acceleration_output="equilibrium", static_correction=False) -> Result:
     def core(beam, moving, road, contact, dt, gravity, undamaged, points):
         system, stepper, state0, rest, t, x, drive = prepare(
             beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
-            dtype=dtype, undamaged=undamaged)
+            dtype=dtype, undamaged=undamaged, static_correction=static_correction)
+        residual = system.residual_flexibility
+        system = dataclasses.replace(system, residual_flexibility=None)  # the loop reads R_c from the drive
 
         shapes = interpolate(system.mode_shapes, points, beam.length, beam.n_elements).astype(state0.bridge.dtype)
 
@@ -488,7 +544,10 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, *, integra
                                    partial(loop, checkpoint_every=0))
         hist = loop(system, stepper, state0, rest, shapes)
         names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())
-        t, x, road_elev = _cast((t, x, drive["road"]), hist["q"].dtype)
+        t, x, road_elev, residual = _cast((t, x, drive["road"], residual), hist["q"].dtype)
+        if residual is not None:
+            hist["wp"] = hist["wp"] + residual_deflection(residual, points, x, hist["p"], beam.length,
+                                                          beam.n_elements)
         return Result(
             t=t, axle_position=x, vehicle_displacement=hist["y"], vehicle_velocity=hist["yd"],
             vehicle_acceleration=hist["ydd"], contact_force=hist["p"],
@@ -499,6 +558,7 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, *, integra
             static_load=system.static_load, contact_residual=hist["residual"], n_elements=beam.n_elements,
             dof_names=names, points=points, bridge_displacement_at_points=hist["wp"],
             bridge_velocity_at_points=hist["vp"], bridge_acceleration_at_points=hist["ap"],
+            residual_flexibility=residual,
         )
 
     # Under vmap, groups of scenarios one after the other: a group's set-up and loop stay in cache.
@@ -517,12 +577,13 @@ def simulate(
     acceleration: Float[ArrayLike, ""] = 0.0,
     approach_length: Float[ArrayLike, ""] = 0.0,
     duration: float | None = None,
-    n_modes: int | None = None,
+    n_modes: int | str | None = "auto",
     gravity: Float[ArrayLike, ""] = 9.81,
     dtype=None,
     checkpoint_every: int | None = None,
     acceleration_output: str = "equilibrium",
     bridge_points: Float[ArrayLike, " n_points"] = (),
+    static_correction: bool = True,
 ) -> Result:
     """Simulate vehicles crossing a beam; returns a ``Result``.
 
@@ -535,7 +596,10 @@ def simulate(
     ``contact`` ``LinearContact`` (default) or ``SmoothContact``.
     ``duration`` (s) defaults to the time the last axle leaves the span and
     must be given when speeds are traced (``vmap``/``grad`` over speed).
-    ``n_modes`` truncates the bridge modal basis (default: all modes, exact).
+    ``n_modes``: bridge modes kept; ``"auto"`` (default) every mode up to
+    ``max(1.5 kHz, 1.2/dt)`` (``vbijax.auto_n_modes``, chosen by measured
+    accuracy), an int the first ``n_modes``, ``None`` all of them (the
+    finite-element model exactly).
     ``gravity`` m/s². ``dtype``: ``None`` (float64) or ``jnp.float32`` to run
     the time loop in float32 (set-up still in float64; within 1 % of float64
     on the verification cases, see ``tests/test_precision.py``).
@@ -553,6 +617,11 @@ def simulate(
     (``Result.bridge_*_at_points``). The same as ``Result.bridge_*(x)``
     afterwards, but a caller who keeps only these (e.g. under ``vmap``)
     has no modal histories stored.
+    ``static_correction`` (with a truncated basis): the modes left out
+    respond quasi-statically, through their residual flexibility
+    ``R = K⁻¹ − Φ Ω⁻² Φᵀ`` between the contact points inside the step and at
+    the output points (``vbijax._residual_flexibility``), so that the static
+    deflection is exact whatever ``n_modes``; ``False`` drops them.
 
     At t = 0 the vehicles are at rest in static equilibrium on the road, the
     bridge undeformed. Works under ``jit``, ``vmap`` and ``grad``; computes in
@@ -576,10 +645,7 @@ def simulate(
     v.check_positive("gravity", gravity)
     _check_beam(beam)
     moving = _vehicles(vehicle, speed, acceleration, approach_length)
-    if n_modes is not None:
-        v.check_int("n_modes", n_modes, 1)
-        if n_modes > beam.free_dofs.size:
-            raise ValueError(f"n_modes: must be <= {beam.free_dofs.size} (free DOFs of the beam), got {n_modes}")
+    n_modes = resolve_n_modes(n_modes, beam, dt)
     if duration is None:
         kinematics = [(mv.speed, mv.start, mv.acceleration, mv.vehicle.offsets()) for mv in moving]
         if not v.is_concrete((beam.length, kinematics, dt)):
@@ -597,9 +663,23 @@ def simulate(
         v.check_int("checkpoint_every", checkpoint_every, 0)
     check_acceleration_output(acceleration_output)
     points = _check_points(bridge_points, beam)
+    static_correction = check_static_correction(static_correction, beam)
     return _run(beam, moving, road, contact, v.as_float(dt), v.as_float(gravity), undamaged_eigen(beam), points,
                 integrator=integrator, n_steps=n_steps, n_modes=n_modes, dtype=dtype,
-                checkpoint_every=checkpoint_every, acceleration_output=acceleration_output)
+                checkpoint_every=checkpoint_every, acceleration_output=acceleration_output,
+                static_correction=static_correction)
+
+
+def check_static_correction(value, beam: Beam) -> bool:
+    """``static_correction`` as a bool; refused for a beam without a static solve (a mechanism)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"static_correction: must be True or False, got {value!r}")
+    if value and v.is_concrete(dataclasses.replace(beam, stiffness_factors=None)):
+        omega2 = np.asarray(undamaged_eigen(beam)[0])
+        if omega2[0] <= 1e-12 * max(omega2[-1], 1.0):
+            raise ValueError("static_correction: the beam's static solve is singular (a mechanism: a rigid-body "
+                             "mode is left free); add supports, or pass static_correction=False")
+    return bool(value)
 
 
 def _check_points(points, beam: Beam):

@@ -41,7 +41,8 @@ from ._integrator import HHT, Integrator
 from ._io import _atomic_write
 from ._road import Profile, RandomRoad
 from ._vehicle import Vehicle
-from ._simulate import _check_beam, _check_dtype, check_acceleration_output, simulate
+from ._modal_basis import resolve_n_modes
+from ._simulate import _check_beam, _check_dtype, check_acceleration_output, check_static_correction, simulate
 
 FORMAT = "vbijax-sweep/1"
 
@@ -97,6 +98,7 @@ class Program(NamedTuple):
     gravity: float
     checkpoint_every: int | None
     acceleration_output: str
+    static_correction: bool
     road_spec: RandomRoad | None
     mapped_speed: bool
     mapped_road: bool
@@ -123,7 +125,8 @@ def crossings(beam, vehicle, road, contact, points, factors, speeds, vparams, ke
                        integrator=program.integrator, contact=contact, approach_length=program.approach_length,
                        duration=program.duration, n_modes=program.n_modes, gravity=program.gravity,
                        dtype=program.dtype, checkpoint_every=program.checkpoint_every,
-                       acceleration_output=program.acceleration_output, bridge_points=points)
+                       acceleration_output=program.acceleration_output, bridge_points=points,
+                       static_correction=program.static_correction)
         return {name: _channel(res, name) for name in program.outputs}
 
     axes = (0, 0 if program.mapped_speed else None, 0, 0 if program.mapped_road else None)
@@ -273,7 +276,7 @@ def _manifest(config, program: Program, road, points, chunk: int, n_steps: int, 
         "n_modes": program.n_modes, "dtype": program.dtype or "float64", "outputs": program.outputs,
         "bridge_points": points.tolist(), "approach_length": program.approach_length, "chunk_size": chunk,
         "n_steps": n_steps, "checkpoint_every": program.checkpoint_every, "vehicle_params": sorted(vparams),
-        "acceleration_output": program.acceleration_output,
+        "acceleration_output": program.acceleration_output, "static_correction": program.static_correction,
     }
     n_chunks = -(-n // chunk)
     return {**static, "inputs_hash": _hash_inputs(static, {**inputs, **leaf_arrays}), "n_scenarios": n,
@@ -311,7 +314,7 @@ def sweep(
     bridge_points: Float[ArrayLike, " n_points"] = (),
     integrator: Integrator | None = None,
     contact: ContactLaw | None = None,
-    n_modes: int | None = None,
+    n_modes: int | str | None = "auto",
     approach_length: float = 0.0,
     gravity: float = 9.81,
     dtype=None,
@@ -321,6 +324,7 @@ def sweep(
     devices=None,
     checkpoint_every: int | None = 0,
     acceleration_output: str = "equilibrium",
+    static_correction: bool = True,
 ) -> dict:
     """Run a batch of crossings; returns ``{channel: (n_scenarios, n_t, …)}`` plus ``t`` and ``n_samples``.
 
@@ -340,8 +344,9 @@ def sweep(
     those of ``simulate`` (to round-off); a chunk is padded up to a multiple
     of the device count and the padding dropped. ``checkpoint_every`` as in
     ``vbijax.simulate``, default 0 (a sweep is forward-only). ``store``:
-    directory for a resumable run (see module docs). ``acceleration_output``
-    as in ``vbijax.simulate``.
+    directory for a resumable run (see module docs). ``n_modes``,
+    ``static_correction`` and ``acceleration_output`` as in
+    ``vbijax.simulate``.
     """
     v.require_x64("sweep")
     if not isinstance(beam, Beam):
@@ -364,8 +369,9 @@ def sweep(
     program = Program(
         outputs=outputs, dt=float(dt), duration=n_steps * float(dt),
         integrator=HHT() if integrator is None else integrator,
-        n_modes=n_modes, dtype=_check_dtype(dtype), approach_length=float(approach_length), gravity=float(gravity),
+        n_modes=resolve_n_modes(n_modes, beam, float(dt)), dtype=_check_dtype(dtype), approach_length=float(approach_length), gravity=float(gravity),
         checkpoint_every=checkpoint_every, acceleration_output=acceleration_output,
+        static_correction=check_static_correction(static_correction, beam),
         road_spec=road if isinstance(road, RandomRoad) else None,
         mapped_speed=bool(np.any(speeds != speeds[0])), mapped_road=isinstance(road, RandomRoad))
     program = program._replace(speed=None if program.mapped_speed else float(speeds[0]),

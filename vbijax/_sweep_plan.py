@@ -227,7 +227,8 @@ def _crossing_memory(scenario: Scenario, config: dict, n_steps: int) -> tuple[in
     n_dof = 2 * (scenario.config["beam"]["n_elements"] + 1)
     width = sum(_channel_width(o, n_vdof, n_axles, len(config["bridge_points"])) for o in config["outputs"])
     n_road = road_samples(r) if r["type"] == "iso8608" and "road_seeds" in config else 0
-    terms = memory_terms(n_steps, scenario.n_modes or n_dof, n_dof, n_vdof, n_axles, n_road, kept=width)
+    n_modes = scenario.n_modes if isinstance(scenario.n_modes, int) else n_dof  # "auto": at most all
+    terms = memory_terms(n_steps, n_modes, n_dof, n_vdof, n_axles, n_road, kept=width)
     return sum(terms.values()), width
 
 

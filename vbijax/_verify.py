@@ -4,7 +4,8 @@ Quarter car (Yang, Lin & Yau 2004): L = 25 m, EI = 2.75e10·0.12 N·m²,
 4800 kg/m, no damping; sprung mass 1200 kg on 500 kN/m at 10 m/s; smooth.
 Half car (Locke): L = 21.3 m, E = 200 GPa, I = 0.0842 m⁴, 5600 kg/m, ξ = 3 %;
 Abuodeh & Redmond's vehicle at 10 m/s on an ISO 8608 class A road (G_d = 32e-6 m³,
-0.001–10 cycles/m at Δn = 1/L). Both: 50 elements, HHT α = −0.41421,
+0.001–10 cycles/m at Δn = 1/L). Both: 50 elements, all bridge modes (the
+finite-element model exactly, as the peer codes solve it), HHT α = −0.41421,
 Δt = 1 ms.
 """
 
@@ -58,7 +59,7 @@ class Case:
 def quarter_car_case() -> Case:
     beam = Beam.uniform(**QUARTER_BEAM)
     veh = SprungMass(mass=1200.0, stiffness=5e5)
-    res = simulate(beam, veh, speed=10.0, dt=DT, integrator=HHT(alpha=-0.41421))
+    res = simulate(beam, veh, speed=10.0, dt=DT, integrator=HHT(alpha=-0.41421), n_modes=None)
     return Case("quarter", beam, veh, res, 12.5)
 
 
@@ -70,7 +71,7 @@ def half_car_case(seed: int = 0) -> Case:
     beam = Beam.uniform(**HALF_BEAM)
     veh = HalfCar(**HALF_VEHICLE)
     res = simulate(beam, veh, speed=10.0, dt=DT, road=_seed_road(jax.random.PRNGKey(seed)),
-                   integrator=HHT(alpha=-0.41421))
+                   integrator=HHT(alpha=-0.41421), n_modes=None)
     return Case("half", beam, veh, res, 21.3 / 2)
 
 
@@ -87,7 +88,7 @@ def half_car_ensemble(n_roads: int = 32):
     @jax.jit
     def one(key):
         res = simulate(beam, veh, speed=10.0, dt=DT, road=_seed_road(key), integrator=HHT(alpha=-0.41421),
-                       duration=duration)
+                       duration=duration, n_modes=None)
         return res.vehicle_acceleration[:, 0], res.bridge_acceleration(21.3 / 2)
 
     acc_v, acc_b = jax.vmap(one)(jax.random.split(jax.random.PRNGKey(1), n_roads))
