@@ -1,6 +1,5 @@
 """``n_modes``: the "auto" rule, ints, None, and what is refused."""
 
-import math
 
 import jax
 import numpy as np
