@@ -1,6 +1,5 @@
 """``n_modes``: the "auto" rule, ints, None, and what is refused."""
 
-
 import jax
 import numpy as np
 import pytest
