@@ -9,6 +9,21 @@ USER_XLA_FLAGS = os.environ.get("XLA_FLAGS")
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 
+# Many tests compile the same programs (same shapes) in different worker processes, subprocesses
+# and test modules: one compilation cache for the whole run lets each be compiled once (the fast
+# tier measured 1:44 without, 1:23 with it, from an empty cache). It is the run's own directory,
+# created by the first process (the xdist controller) and inherited by the workers and subprocesses
+# through the environment; a user's own JAX_COMPILATION_CACHE_DIR wins.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    import atexit
+    import shutil
+    import tempfile
+
+    _cache = tempfile.mkdtemp(prefix="vbijax-test-jax-cache-")
+    atexit.register(shutil.rmtree, _cache, True)
+    os.environ.update(JAX_COMPILATION_CACHE_DIR=_cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+                      JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
