@@ -153,15 +153,13 @@ class Measurement:
     def noise_level(self) -> Float[np.ndarray, " n_ch"]:
         """Noise standard deviation per channel (n_channels,): ``noise`` if given, else estimated.
 
-        The estimate uses second differences ``d_k = a_{k+1} − 2a_k + a_{k−1}``:
-        for white noise of variance σ², ``var d = 6σ²``, while a signal band-
-        limited well below the Nyquist frequency contributes only
-        ``(ω·dt)⁴`` of its power. A median absolute deviation
-        (``σ = MAD(d)/(0.6745·√6)``) keeps transients from inflating it.
+        The estimate is the floor of the record's spectrum below its logger's
+        cutoff (``estimate_noise``), where the vehicle's own response is
+        smallest.
         """
         if self.noise is not None:
             return np.asarray(self.noise, float)
-        return estimate_noise(self.vehicle_acceleration)
+        return estimate_noise(self.vehicle_acceleration, self.dt, self.cutoff)
 
     # ---------------------------------------------------------- resampling
     def resample(self, dt: float) -> "Measurement":
@@ -173,8 +171,7 @@ class Measurement:
         the filter's white-noise gain ``√Σh²`` (≈ √(dt_old/dt)); without one,
         the noise is estimated here, on the white noise of the original
         samples, scaled the same way and stored with ``noise_is_estimate``
-        (the second-difference estimator would be biased low on the
-        filtered record, whose noise spectrum falls off near the new Nyquist
+        (the filtered record's noise is no longer white up to its Nyquist
         frequency). A finer ``dt`` than the record's is refused: it would
         invent content above the record's Nyquist frequency.
         """
@@ -222,14 +219,55 @@ def _positive(name, value) -> float:
     return x
 
 
-def estimate_noise(acc: Float[ArrayLike, "n_t n_ch"]) -> Float[np.ndarray, " n_ch"]:
-    """Per-column white-noise standard deviation from second differences (see ``Measurement.noise_level``)."""
+#: Bands of the noise estimate: the upper three quarters of the white part of the record's band.
+NOISE_BANDS = 3
+#: Fraction of a logger's cutoff up to which its anti-alias filter is taken as flat.
+FILTER_FLAT = 0.8
+#: Median of |x| for a standard normal x.
+_MAD_NORMAL = 0.6744897501960817
+
+
+def estimate_noise(acc: Float[ArrayLike, "n_t n_ch"], dt: float | None = None, cutoff: float | None = None
+                   ) -> Float[np.ndarray, " n_ch"]:
+    """Per-column white-noise standard deviation, from the top of the record's white band.
+
+    A sensor's noise is white, with a fraction ``w`` of its variance in a
+    band of width ``w`` of the Nyquist band; the vehicle's own response sits
+    mostly at low frequencies. Each of ``NOISE_BANDS`` equal bands of the
+    upper three quarters of the white band is cut out of the record's DFT
+    and transformed back, and its median absolute value gives
+    ``σ_band = MAD/0.6745``, ``σ = σ_band/√w``; the estimate is the least
+    of the bands'. The median keeps transients (the axles entering the span,
+    spikes) from inflating it, as a spectral median would not (an impulse
+    spreads over every frequency). The white band ends at the Nyquist
+    frequency for point samples, at ``FILTER_FLAT`` of the logger's
+    ``cutoff`` (Hz; ``dt`` s needed with it) for a filtered record.
+
+    What it cannot tell apart is a response that is itself above the floor
+    across that band: on the half car under a class A road at 1 kHz, the
+    axles' response between 125 and 400 Hz is (docs' identification page).
+    """
     a = np.asarray(acc, float)
-    if a.shape[0] < 5:
-        raise ValueError(f"vehicle_acceleration: need >= 5 samples to estimate the noise, got {a.shape[0]}")
-    d = a[2:] - 2.0 * a[1:-1] + a[:-2]
-    mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
-    sigma = mad / (0.6744897501960817 * math.sqrt(6.0))
+    n = a.shape[0]
+    if n < 64:
+        raise ValueError(f"vehicle_acceleration: need >= 64 samples to estimate the noise, got {n}")
+    top = n // 2
+    if cutoff is not None:
+        if dt is None:
+            raise ValueError("dt: needed with cutoff (the record's step, s)")
+        top = min(top, int(FILTER_FLAT * float(cutoff) * float(dt) * n))
+    edges = np.linspace(top / 4, top, NOISE_BANDS + 1).astype(int)
+    if edges[1] - edges[0] < 8:
+        raise ValueError(f"vehicle_acceleration: {n} samples leave too few frequency bins below the filter's "
+                         "cutoff to estimate the noise")
+    spectrum = np.fft.rfft(a - a.mean(axis=0), axis=0)
+    bands = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        part = np.zeros_like(spectrum)
+        part[lo:hi] = spectrum[lo:hi]
+        x = np.fft.irfft(part, n, axis=0)
+        bands.append(np.median(np.abs(x), axis=0) / _MAD_NORMAL / np.sqrt((hi - lo) / (n / 2)))
+    sigma = np.min(bands, axis=0)
     # A noiseless (synthetic) record gives 0: floor it at a tiny fraction of the
     # signal so that the misfit weights stay finite.
     floor = 1e-9 * np.maximum(np.sqrt(np.mean(a**2, axis=0)), 1e-30)

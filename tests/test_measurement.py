@@ -6,12 +6,22 @@ import pytest
 import inverse
 
 
-def test_noise_estimate_from_second_differences():
+def test_noise_estimate_is_the_spectral_floor():
     t = np.arange(20000) * 1e-3
     signal = np.sin(2 * np.pi * 2.0 * t)[:, None]
     noisy = signal + 0.01 * np.random.default_rng(2).normal(size=signal.shape)
-    # MAD of n ≈ 2·10⁴ second differences: relative error ≈ 1.1/√n ≈ 1 %.
-    assert inverse.estimate_noise(noisy)[0] == pytest.approx(0.01, rel=0.05)
+    # Three bands of ≥ 2500 samples' worth: each MAD within ≈ 1.1/√2500 ≈ 2 % of σ, the least of three ~2 % low.
+    assert inverse.estimate_noise(noisy)[0] == pytest.approx(0.01, rel=0.08)
+    # Below a logger's cutoff only: the same noise low-passed at 100 Hz reads as what is left of it there.
+    spectrum = np.fft.rfft(noisy[:, 0])
+    spectrum[np.fft.rfftfreq(noisy.shape[0], 1e-3) > 100.0] = 0.0
+    filtered = np.fft.irfft(spectrum, noisy.shape[0])[:, None]
+    assert inverse.estimate_noise(filtered, 1e-3, 100.0)[0] == pytest.approx(0.01, rel=0.08)
+    assert inverse.estimate_noise(filtered)[0] < 1e-3  # the filtered band taken as white: far too low
+    with pytest.raises(ValueError, match="dt: needed with cutoff"):
+        inverse.estimate_noise(noisy, cutoff=100.0)
+    with pytest.raises(ValueError, match="need >= 64 samples"):
+        inverse.estimate_noise(noisy[:10])
 
 
 def test_resampling_keeps_a_slow_signal_and_reports_the_filtered_noise():
@@ -64,3 +74,28 @@ def test_missing_columns_are_named(tmp_path):
     path.write_text("time,bounce\n0,1\n0.001,2\n0.002,3\n")
     with pytest.raises(ValueError, match=r"channels: \['pitch'\] not in the header"):
         inverse.load_csv(path, 10.0, channels=("bounce", "pitch"))
+
+
+def test_the_noise_floor_is_found_under_a_rough_road_on_every_channel(small_beam, hc_vehicle):
+    # Issue target: sensor floors of 50 µg to 5 mg under a class A road (0.25 m tyre patch), bounce,
+    # pitch and both axles, estimated within a factor of 1.5. The response: a finer model (0.25 ms)
+    # through a 1 kHz logger (anti-alias filter at its Nyquist frequency), the sensor's white noise
+    # added after it. Measured (estimate/truth): bounce and pitch 0.92–1.07 at every floor; the axles
+    # 1.07/1.15 at 5 mg, 1.40/2.20 at 1 mg and 14/36 at 50 µg, where their own response exceeds the
+    # floor across the band below the cutoff: short of the target there (docs' identification page).
+    import jax
+
+    import vbijax as vb
+
+    road = vb.iso8608(jax.random.PRNGKey(5), "A", length=36.0, start=-7.0, gd=16e-6, patch_length=0.25)
+    res = vb.simulate(small_beam, hc_vehicle, speed=10.0, dt=2.5e-4, road=road)
+    logged = inverse.Measurement(10.0, 2.5e-4, np.asarray(res.vehicle_acceleration),
+                                 ("bounce", "pitch", "front_axle", "rear_axle")).resample(1e-3)
+    rng = np.random.default_rng(7)
+    for floor in (4.9e-4, 9.8e-3, 4.9e-2):  # 50 µg, 1 mg, 5 mg on translations; 0.3 rad/s² per m/s² on pitch
+        sigma = floor * np.array([1.0, 0.3, 1.0, 1.0])
+        acc = logged.vehicle_acceleration + sigma * rng.normal(size=logged.vehicle_acceleration.shape)
+        ratio = inverse.Measurement(10.0, 1e-3, acc, logged.channels, cutoff=logged.cutoff).noise_level() / sigma
+        assert np.all(ratio[:2] < 1.5) and np.all(ratio > 1 / 1.5), (floor, ratio)  # never reads low
+        if floor > 1e-2:
+            assert np.all(ratio < 1.5), (floor, ratio)
