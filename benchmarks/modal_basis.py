@@ -37,7 +37,7 @@ def main():
     print("|---|---|---|---|---|---|---|---|")
     for name, beam, veh, road in cases:
         for dt in (2e-3, 1e-3, 5e-4, 2.5e-4):
-            run = dict(speed=10.0, dt=dt, road=road, bridge_points=[float(beam.length) / 2])
+            run = dict(speed=10.0, dt=dt, road=road, saveat=vb.SaveAt(bridge_points=[float(beam.length) / 2]))
             ref = vb.simulate(beam, veh, n_modes=None, **run)
             res = vb.simulate(beam, veh, **run)
             n = res.modal_stiffness.shape[0]

@@ -29,7 +29,7 @@ def chunk_program(beam, veh, road, n_steps: int):
 
     def one(f):
         res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=10.0, dt=1e-3, road=road, n_modes=12,
-                          duration=n_steps * 1e-3, bridge_points=points)
+                          duration=n_steps * 1e-3, saveat=vb.SaveAt(bridge_points=points))
         return res.vehicle_acceleration, res.bridge_acceleration_at_points
 
     return jax.jit(jax.vmap(one))

@@ -59,7 +59,7 @@ def main(argv=None):
     def crossing(f, n_modes):
         # Midspan computed inside the time loop (bridge_points), as vb.sweep does: no modal histories kept.
         res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=10.0, dt=1e-3, road=road, n_modes=n_modes,
-                          bridge_points=[HALF_BEAM["length"] / 2])
+                          saveat=vb.SaveAt(bridge_points=[HALF_BEAM["length"] / 2]))
         return res.vehicle_acceleration, res.bridge_acceleration_at_points[:, 0]
 
     n_free = int(beam.free_dofs.size)
@@ -75,7 +75,7 @@ def main(argv=None):
         jax.block_until_ready(batched(factors))
         t_vmap = best_of(lambda: batched(factors), args.repeat)
         kw = dict(speed=10.0, dt=1e-3, road=road, n_modes=n_modes, chunk_size=args.chunk, progress=False,
-                  outputs=("vehicle_acceleration", "midspan_acceleration"))
+                  saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration")))
         vb.sweep(beam, veh, np.asarray(factors[: args.chunk]), **kw)  # compile
         t_sweep = best_of(lambda: vb.sweep(beam, veh, np.asarray(factors), **kw)["vehicle_acceleration"], args.repeat)
 

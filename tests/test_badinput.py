@@ -387,7 +387,7 @@ def bad_sweeps(draw):
         set_at(data, path, draw(bad_number(SWEEP_NUMERIC[path])))
         return data, key_path(path)
     if kind == "channel":
-        from vbijax._sweep import CHANNELS
+        from vbijax._saveat import CHANNELS
 
         data["sweep"]["outputs"] = [draw(st.one_of(TEXT.filter(lambda s: s not in CHANNELS), st.integers()))]
         return data, "sweep.outputs[0]"

@@ -42,7 +42,7 @@ def test_vmap_in_groups_with_padding_equals_loop(case, monkeypatch):
     monkeypatch.setattr(_simulate, "VMAP_GROUP", 2)
     jax.clear_caches()  # the group size is read when simulate is traced
     try:
-        batched = jax.vmap(lambda f: _acc(beam, veh, f, bridge_points=[5.0]))(factors)
+        batched = jax.vmap(lambda f: _acc(beam, veh, f, saveat=vb.SaveAt(bridge_points=[5.0])))(factors)
     finally:
         jax.clear_caches()
     assert batched.shape[0] == 5
@@ -100,7 +100,7 @@ def test_only_the_points_mapped(case):
 
     def at(p, f=factors[0]):
         res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=12.0, dt=2e-3, road=ROAD, duration=0.6,
-                          bridge_points=p)
+                          saveat=vb.SaveAt(bridge_points=p))
         return res.bridge_acceleration_at_points[:, 0]
 
     batched = jax.vmap(at)(pts)
@@ -115,7 +115,7 @@ def test_only_the_points_mapped(case):
 def test_bridge_points_are_the_modal_fields(case):
     beam, veh, factors = case
     res = vb.simulate(beam.with_stiffness_factors(factors[0]), veh, speed=12.0, dt=2e-3, road=ROAD,
-                      bridge_points=[0.0, 5.0, 21.3])
+                      saveat=vb.SaveAt(bridge_points=[0.0, 5.0, 21.3]))
     x = np.array([0.0, 5.0, 21.3])
     for name in ("displacement", "velocity", "acceleration"):
         own = np.asarray(getattr(res, f"bridge_{name}_at_points"))
@@ -135,7 +135,7 @@ def test_bridge_points_are_the_modal_fields(case):
 def test_bad_bridge_points(case, points, match):
     beam, veh, _ = case
     with pytest.raises(ValueError, match=match):
-        vb.simulate(beam, veh, speed=12.0, dt=2e-3, bridge_points=points)
+        vb.simulate(beam, veh, speed=12.0, dt=2e-3, saveat=vb.SaveAt(bridge_points=points))
 
 
 def _toy(a, b, c):

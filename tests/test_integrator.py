@@ -14,7 +14,7 @@ DT_REF = 1.25e-4
 def _run(beam, alpha, dt, acceleration_output="equilibrium"):
     # Two bridge modes keep ω·Δt ≤ 0.21 at the coarsest step: the asymptotic regime.
     return vb.simulate(beam, vb.SprungMass(1200.0, 5e5), speed=10.0, dt=dt, integrator=vb.HHT(alpha=alpha),
-                       n_modes=2, duration=2.4, acceleration_output=acceleration_output)
+                       n_modes=2, duration=2.4, saveat=vb.SaveAt(acceleration=acceleration_output))
 
 
 def _orders(beam, alpha, field, **kw):

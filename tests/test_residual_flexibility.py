@@ -69,7 +69,7 @@ def test_kept_modes_plus_the_residual_give_the_exact_static_deflection(beam20):
 @pytest.fixture(scope="module")
 def corrected(small_beam, hc_vehicle):
     road = vb.iso8608(jax.random.PRNGKey(2), "A", length=36.0, start=-7.0)
-    run = dict(speed=12.0, dt=2e-3, road=road, bridge_points=[4.0, 10.65])
+    run = dict(speed=12.0, dt=2e-3, road=road, saveat=vb.SaveAt(bridge_points=[4.0, 10.65]))
     return {name: vb.simulate(small_beam, hc_vehicle, n_modes=n, static_correction=sc, **run)
             for name, n, sc in (("all", None, True), ("corrected", 3, True), ("plain", 3, False))}
 
@@ -113,7 +113,7 @@ def test_the_default_basis_meets_its_accuracy_on_the_verification_cases():
     cases = [(vb.Beam.uniform(**HALF_BEAM), vb.HalfCar(**HALF_VEHICLE), _seed_road(jax.random.PRNGKey(0)), True),
              (vb.Beam.uniform(**QUARTER_BEAM), vb.SprungMass(mass=1200.0, stiffness=5e5), None, False)]
     for beam, veh, road, midspan in cases:
-        run = dict(speed=10.0, dt=1e-3, road=road, bridge_points=[float(beam.length) / 2])
+        run = dict(speed=10.0, dt=1e-3, road=road, saveat=vb.SaveAt(bridge_points=[float(beam.length) / 2]))
         ref, res = vb.simulate(beam, veh, n_modes=None, **run), vb.simulate(beam, veh, **run)
         assert res.modal_stiffness.shape[0] == vb.auto_n_modes(beam, 1e-3) < beam.free_dofs.size
 

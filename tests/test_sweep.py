@@ -32,7 +32,7 @@ def setup():
 def _kw(setup):
     beam, veh, factors, speeds, masses = setup
     return dict(speed=speeds, dt=2e-3, road=ROAD, vehicle_params={"body_mass": masses}, chunk_size=3,
-                outputs=("vehicle_acceleration", "midspan_acceleration", "contact_force"), progress=False)
+                saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")), progress=False)
 
 
 @pytest.mark.slow
@@ -64,7 +64,8 @@ def test_shared_drive_sweep_matches_simulate(setup, contact):
     beam, veh, factors, _, _ = setup
     road = ROAD.sample(jax.random.PRNGKey(3))
     out = vb.sweep(beam, veh, factors[:4], speed=9.0, dt=2e-3, road=road, contact=contact, chunk_size=3,
-                   outputs=("vehicle_acceleration", "contact_force", "bridge_displacement"), bridge_points=(5.0,),
+                   saveat=vb.SaveAt(channels=("vehicle_acceleration", "contact_force", "bridge_displacement"),
+                                    bridge_points=(5.0,)),
                    progress=False)
     for i in (0, 3):
         res = vb.simulate(beam.with_stiffness_factors(factors[i]), veh, speed=9.0, dt=2e-3, road=road,
@@ -85,7 +86,7 @@ def test_vmapped_loop_for_large_bases_matches_simulate(setup, monkeypatch):
     beam, veh, factors, _, _ = setup
     road = ROAD.sample(jax.random.PRNGKey(4))
     out = vb.sweep(beam, veh, factors[:3], speed=10.0, dt=2e-3, road=road, n_modes=9, chunk_size=2,
-                   outputs=("vehicle_acceleration", "midspan_acceleration"), progress=False)
+                   saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration")), progress=False)
     for i in (0, 2):
         res = vb.simulate(beam.with_stiffness_factors(factors[i]), veh, speed=10.0, dt=2e-3, road=road, n_modes=9)
         for got, ref in ((out["vehicle_acceleration"][i], res.vehicle_acceleration),
@@ -116,7 +117,7 @@ _CRASH = textwrap.dedent("""
     _sweep._atomic_savez = savez
     vb.sweep(vb.Beam.uniform(**SMALL), vb.HalfCar(**HC_VEHICLE), d["factors"], speed=d["speeds"], dt=2e-3,
              road=ROAD, vehicle_params={{"body_mass": d["masses"]}}, chunk_size=2, store={store!r},
-             outputs=("vehicle_acceleration", "midspan_acceleration", "contact_force"), progress=False)
+             saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")), progress=False)
 """)
 
 
@@ -134,7 +135,7 @@ def test_store_resumes_after_sigkill_bit_identical(setup, tmp_path):
         vb.load_sweep(store)
     resumed = vb.sweep(beam, veh, factors, **kw, store=store)
     fresh = vb.sweep(beam, veh, factors, **kw)
-    for name in kw["outputs"]:
+    for name in kw["saveat"].channels:
         assert np.array_equal(resumed[name], fresh[name], equal_nan=True), name
     loaded = vb.load_sweep(store)
     np.testing.assert_array_equal(loaded["stiffness_factors"], factors)
@@ -161,7 +162,7 @@ _TWO_DEVICES = textwrap.dedent("""
     d = np.load({inputs!r})
     out = vb.sweep(vb.Beam.uniform(**SMALL), vb.HalfCar(**HC_VEHICLE), d["factors"], speed=d["speeds"], dt=2e-3,
                    road=ROAD, vehicle_params={{"body_mass": d["masses"]}}, chunk_size=3,
-                   outputs=("vehicle_acceleration", "midspan_acceleration", "contact_force"), progress=False)
+                   saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")), progress=False)
     np.savez({result!r}, **{{k: out[k] for k in ("vehicle_acceleration", "midspan_acceleration", "contact_force")}})
 """)
 
@@ -196,7 +197,7 @@ _PROCESS = textwrap.dedent("""
     d = np.load({inputs!r})
     vb.sweep(vb.Beam.uniform(**SMALL), vb.HalfCar(**HC_VEHICLE), d["factors"], speed=d["speeds"], dt=2e-3,
              road=ROAD, vehicle_params={{"body_mass": d["masses"]}}, chunk_size=3, store={store!r},
-             outputs=("vehicle_acceleration", "midspan_acceleration", "contact_force"), progress=False)
+             saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")), progress=False)
 """)
 
 
@@ -238,16 +239,22 @@ def test_bad_input(setup):
         vb.sweep(beam, veh, factors, chunk_size=0, **kw)
     with pytest.raises(ValueError, match=r"stiffness_factors: must have shape \(n_scenarios, 12\)"):
         vb.sweep(beam, veh, factors[:, :5], **kw)
-    with pytest.raises(ValueError, match="outputs: unknown channel 'velocity'"):
-        vb.sweep(beam, veh, factors, outputs=("velocity",), **kw)
+    with pytest.raises(ValueError, match="saveat.channels: unknown channel 'velocity'"):
+        vb.sweep(beam, veh, factors, saveat=vb.SaveAt(channels=("velocity",)), **kw)
+    with pytest.raises(ValueError, match="saveat.channels: a sweep stores channels"):
+        vb.sweep(beam, veh, factors, saveat=vb.SaveAt(), **kw)
+    with pytest.raises(ValueError, match=r"saveat.bridge_points: must lie in \[0, 21.3\] m"):
+        vb.sweep(beam, veh, factors, saveat=vb.SaveAt(channels=("bridge_velocity",), bridge_points=(30.0,)), **kw)
     with pytest.raises(ValueError, match="vehicle_params: HalfCar has no field 'mass'"):
         vb.sweep(beam, veh, factors, vehicle_params={"mass": masses}, **kw)
     with pytest.raises(ValueError, match="HalfCar.body_mass"):
         vb.sweep(beam, veh, factors, vehicle_params={"body_mass": -masses}, **kw)
     with pytest.raises(ValueError, match=r"road: covers"):
         vb.sweep(beam, veh, factors, road=vb.RandomRoad("A", length=10.0), **kw)
-    with pytest.raises(ValueError, match="acceleration_output: must be one of"):
-        vb.sweep(beam, veh, factors, acceleration_output="HHT", **kw)
+    with pytest.raises(ValueError, match="saveat.acceleration: must be one of"):
+        vb.SaveAt(channels=("vehicle_acceleration",), acceleration="HHT")
+    with pytest.raises(ValueError, match="saveat.bridge_points: give positions"):
+        vb.SaveAt(channels=("bridge_velocity",))
 
 
 @pytest.mark.slow

@@ -33,7 +33,7 @@ def test_sweep_plan_grid_and_factors():
     assert plan.n_steps == math.ceil((25.0 + 6.0) / 8.0 / 0.01 - 1e-6)
     assert plan.road.start + plan.road.length >= 12.0 * plan.n_steps * 0.01
     kw = plan.sweep_kwargs()
-    assert kw["chunk_size"] == 64 and kw["outputs"] == ("vehicle_acceleration", "midspan_acceleration")
+    assert kw["chunk_size"] == 64 and kw["saveat"].channels == ("vehicle_acceleration", "midspan_acceleration")
 
 
 def test_sweep_plan_without_seeds_shares_the_base_road():

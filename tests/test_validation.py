@@ -56,7 +56,7 @@ def test_hht_alpha_range(alpha):
 @pytest.mark.parametrize("kw, field", [
     (dict(speed=0.0), "speed"), (dict(speed=-10.0), "speed"), (dict(speed=float("inf")), "speed"),
     (dict(speed=10.0, dt=0.0), "dt"), (dict(speed=10.0, dt=-1e-3), "dt"),
-    (dict(speed=10.0, acceleration_output="exact"), "acceleration_output.*equilibrium.*algorithmic"),
+    (dict(speed=10.0, saveat="exact"), "saveat: must be a vb.SaveAt or None, got str"),
 ])
 def test_simulate_scalars(qc_beam, kw, field):
     with pytest.raises(ValueError, match=field):

@@ -64,6 +64,7 @@ __all__ += [
 ]
 
 from ._road import RandomRoad  # noqa: E402
-from ._sweep import CHANNELS, load_sweep, sweep  # noqa: E402
+from ._saveat import CHANNELS, SaveAt  # noqa: E402
+from ._sweep import load_sweep, sweep  # noqa: E402
 
-__all__ += ["RandomRoad", "CHANNELS", "load_sweep", "sweep"]
+__all__ += ["RandomRoad", "CHANNELS", "SaveAt", "load_sweep", "sweep"]

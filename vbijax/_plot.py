@@ -375,7 +375,7 @@ def sweep_features(sweep: dict, labels: dict, channel: str = "vehicle_accelerati
 
 
 def _sweep_channels(sweep):
-    from ._sweep import CHANNELS
+    from ._saveat import CHANNELS
 
     return [k for k in sweep if k in CHANNELS]
 

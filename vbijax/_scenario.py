@@ -44,6 +44,7 @@ from ._scenario_tables import (
     vehicle_config,
     vehicle_dofs,
 )
+from ._saveat import SaveAt
 from ._schema import MISSING, ScenarioError, Table, join, what
 from ._vehicle import axle_travel, exit_time, step_count
 
@@ -84,7 +85,8 @@ class Scenario:
     def simulate_kwargs(self) -> dict:
         """Keyword arguments of ``vbijax.simulate`` besides ``beam`` and ``vehicle``."""
         kw = dict(dt=self.dt, road=self.road, integrator=self.integrator, contact=self.contact,
-                  duration=self.duration, n_modes=self.n_modes, gravity=self.gravity, bridge_points=self.points)
+                  duration=self.duration, n_modes=self.n_modes, gravity=self.gravity,
+                  saveat=SaveAt(bridge_points=self.points))
         if self.config["precision"] == "float32":
             kw["dtype"] = "float32"
         if self.speed is not None:

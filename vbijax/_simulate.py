@@ -30,6 +30,7 @@ from ._integrator import HHT, Integrator, equilibrium_acceleration
 from ._modal_basis import resolve_n_modes
 from ._residual_flexibility import at_contacts, residual_deflection, residual_flexibility
 from ._road import Profile
+from ._saveat import SaveAt, select_channels
 from ._small import matvec, rpad
 from ._vehicle import MovingForce, MovingVehicle, Vehicle, exit_time, step_count
 
@@ -205,12 +206,12 @@ class Result:
     modal coordinates with ``mode_shapes`` (n_dof, n_modes) and
     ``modal_stiffness`` ω² (n_modes,) 1/s²;
     ``contact_residual`` (n_t,) relative residual of the contact solve;
-    ``points`` (n_p,) m, the ``bridge_points`` of ``simulate`` (as given, float64), and
+    ``points`` (n_p,) m, the ``SaveAt.bridge_points`` of the run (as given, float64), and
     ``bridge_{displacement,velocity,acceleration}_at_points`` (n_t, n_p)
     the beam's response there (as ``bridge_displacement`` etc. give it,
     computed inside the time loop; ``None`` in a result built without them).
     Accelerations are in equilibrium at each output time unless
-    ``simulate(..., acceleration_output="algorithmic")``.
+    ``SaveAt(acceleration="algorithmic")``.
     ``residual_flexibility`` (n_dof, n_dof) m/N: that of the modes left out
     when the run used the static correction, else ``None``; displacements
     (at the contacts, at ``points`` and from ``bridge_displacement``)
@@ -504,19 +505,11 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
     return jax.tree_util.tree_map(lambda a0, a: jnp.concatenate([a0[None], a], axis=0), emit(state0), hist)
 
 
-ACCELERATION_OUTPUTS = ("equilibrium", "algorithmic")
-
-
-def check_acceleration_output(value) -> str:
-    if value not in ACCELERATION_OUTPUTS:
-        raise ValueError(f"acceleration_output: must be one of {ACCELERATION_OUTPUTS}, got {value!r}")
-    return value
-
-
 @partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
-                                   "acceleration_output", "static_correction"))
+                                   "acceleration_output", "static_correction", "channels", "midspan_first"))
 def _run(beam, moving, road, contact, dt, gravity, undamaged, points, *, integrator, n_steps, n_modes, dtype=None,
-         checkpoint_every=None, acceleration_output="equilibrium", static_correction=False) -> Result:
+         checkpoint_every=None, acceleration_output="equilibrium", static_correction=False, channels=None,
+         midspan_first=False) -> Result | dict:
     def core(beam, moving, road, contact, dt, gravity, undamaged, points):
         system, stepper, state0, rest, t, x, drive = prepare(
             beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
@@ -548,7 +541,7 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, *, integra
         if residual is not None:
             hist["wp"] = hist["wp"] + residual_deflection(residual, points, x, hist["p"], beam.length,
                                                           beam.n_elements)
-        return Result(
+        result = Result(
             t=t, axle_position=x, vehicle_displacement=hist["y"], vehicle_velocity=hist["yd"],
             vehicle_acceleration=hist["ydd"], contact_force=hist["p"],
             contact_displacement=hist["gap"] + hist["y"] @ system.contact_matrix.T, road_elevation=road_elev,
@@ -560,6 +553,7 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, *, integra
             bridge_velocity_at_points=hist["vp"], bridge_acceleration_at_points=hist["ap"],
             residual_flexibility=residual,
         )
+        return result if channels is None else select_channels(result, channels, midspan_first)
 
     # Under vmap, groups of scenarios one after the other: a group's set-up and loop stay in cache.
     return vmap_in_chunks(core, VMAP_GROUP)(beam, moving, road, contact, dt, gravity, undamaged, points)
@@ -581,10 +575,9 @@ def simulate(
     gravity: Float[ArrayLike, ""] = 9.81,
     dtype=None,
     checkpoint_every: int | None = None,
-    acceleration_output: str = "equilibrium",
-    bridge_points: Float[ArrayLike, " n_points"] = (),
+    saveat: SaveAt | None = None,
     static_correction: bool = True,
-) -> Result:
+) -> Result | dict:
     """Simulate vehicles crossing a beam; returns a ``Result``.
 
     ``vehicle``: a vehicle (with ``speed`` m/s, ``acceleration`` m/s² and
@@ -607,16 +600,15 @@ def simulate(
     ``vbijax._simulate.integrate``: ``0`` everything, ``1`` each step's
     state (the default while those fit in 64 MiB), ``b`` one state per
     block of b steps (the default beyond, b = √n_steps).
-    ``acceleration_output``: ``"equilibrium"`` (default) reports the
-    accelerations in equilibrium at each output time, ``M⁻¹(F − C v − K u)``,
-    second-order accurate in Δt; ``"algorithmic"`` the HHT acceleration
-    variable (what Abaqus reports), which for α < 0 satisfies the equation
-    of motion at t + αΔt and is first order. They coincide for Newmark.
-    ``bridge_points`` (m, in [0, L]): positions whose beam deflection,
-    velocity and acceleration are computed inside the time loop
-    (``Result.bridge_*_at_points``). The same as ``Result.bridge_*(x)``
-    afterwards, but a caller who keeps only these (e.g. under ``vmap``)
-    has no modal histories stored.
+    ``saveat``: what the run keeps (``vbijax.SaveAt``; the same object
+    ``vbijax.sweep`` takes). Default: everything, as a ``Result``, with
+    the accelerations in equilibrium at each output time; with
+    ``SaveAt(channels=...)`` the named channels only, as
+    ``{name: (n_t, …), "t": (n_t,)}``; ``SaveAt(bridge_points=...)`` adds
+    the beam's response at those points, computed inside the time loop
+    (``Result.bridge_*_at_points``; the same as ``Result.bridge_*(x)``
+    afterwards, but a caller who keeps only these, e.g. under ``vmap``,
+    has no modal histories stored).
     ``static_correction`` (with a truncated basis): the modes left out
     respond quasi-statically, through their residual flexibility
     ``R = K⁻¹ − Φ Ω⁻² Φᵀ`` between the contact points inside the step and at
@@ -661,13 +653,22 @@ def simulate(
     dtype = _check_dtype(dtype)
     if checkpoint_every is not None:
         v.check_int("checkpoint_every", checkpoint_every, 0)
-    check_acceleration_output(acceleration_output)
-    points = _check_points(bridge_points, beam)
+    saveat = check_saveat(saveat)
+    points = _check_points(saveat.points(beam.length), beam)
     static_correction = check_static_correction(static_correction, beam)
     return _run(beam, moving, road, contact, v.as_float(dt), v.as_float(gravity), undamaged_eigen(beam), points,
                 integrator=integrator, n_steps=n_steps, n_modes=n_modes, dtype=dtype,
-                checkpoint_every=checkpoint_every, acceleration_output=acceleration_output,
-                static_correction=static_correction)
+                checkpoint_every=checkpoint_every, acceleration_output=saveat.acceleration,
+                static_correction=static_correction, channels=saveat.channels, midspan_first=saveat.midspan_first)
+
+
+def check_saveat(saveat) -> SaveAt:
+    """``saveat`` as a ``SaveAt`` (``None``: the default one)."""
+    if saveat is None:
+        return SaveAt()
+    if not isinstance(saveat, SaveAt):
+        raise ValueError(f"saveat: must be a vb.SaveAt or None, got {type(saveat).__name__}")
+    return saveat
 
 
 def check_static_correction(value, beam: Beam) -> bool:
@@ -683,18 +684,18 @@ def check_static_correction(value, beam: Beam) -> bool:
 
 
 def _check_points(points, beam: Beam):
-    """``bridge_points`` as a float array (n_p,), checked to lie on the span where concrete."""
+    """``SaveAt.bridge_points`` as a float array (n_p,), checked to lie on the span where concrete."""
     concrete = v.is_concrete(points)
     xp = np if concrete else jnp
     pts = xp.atleast_1d(xp.asarray(points, dtype=float))
     if pts.ndim != 1:
-        raise ValueError(f"bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
+        raise ValueError(f"saveat.bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
     if concrete:
         L = v.concrete_float(beam.length)
         if not np.all(np.isfinite(pts)):
-            raise ValueError(f"bridge_points: must be finite positions (m), got {pts.tolist()}")
+            raise ValueError(f"saveat.bridge_points: must be finite positions (m), got {pts.tolist()}")
         if L is not None and not np.all((pts >= 0) & (pts <= L)):
-            raise ValueError(f"bridge_points: must lie in [0, {L:g}] m, got {pts.tolist()}")
+            raise ValueError(f"saveat.bridge_points: must lie in [0, {L:g}] m, got {pts.tolist()}")
     return jnp.asarray(pts)
 
 

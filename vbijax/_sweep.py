@@ -22,7 +22,6 @@ import dataclasses
 import hashlib
 import json
 import mmap
-from collections.abc import Sequence
 from functools import partial
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -42,38 +41,12 @@ from ._io import _atomic_write
 from ._road import Profile, RandomRoad
 from ._vehicle import Vehicle
 from ._modal_basis import resolve_n_modes
-from ._simulate import _check_beam, _check_dtype, check_acceleration_output, check_static_correction, simulate
+from ._saveat import CHANNELS, SaveAt
+from ._simulate import _check_beam, _check_dtype, check_saveat, check_static_correction, simulate
 
 FORMAT = "vbijax-sweep/1"
-
-#: Output channels and what they hold per step (n_t leading axis added).
-CHANNELS = {
-    "vehicle_acceleration": "(n_vehicle_dofs,) m/s², rad/s²",
-    "vehicle_velocity": "(n_vehicle_dofs,) m/s, rad/s",
-    "vehicle_displacement": "(n_vehicle_dofs,) m, rad, from static equilibrium",
-    "contact_force": "(n_axles,) N, compression positive",
-    "contact_displacement": "(n_axles,) m, beam deflection + road at each contact point",
-    "midspan_acceleration": "() m/s² at x = L/2",
-    "midspan_velocity": "() m/s at x = L/2",
-    "midspan_displacement": "() m at x = L/2",
-    "bridge_acceleration": "(n_points,) m/s² at bridge_points",
-    "bridge_velocity": "(n_points,) m/s at bridge_points",
-    "bridge_displacement": "(n_points,) m at bridge_points",
-}
-
-
-def _channel(res, name: str):
-    """The history of output channel ``name`` (``CHANNELS``) of one simulation ``res``.
-
-    ``res`` was run with ``bridge_points = [L/2, *bridge_points]``.
-    """
-    if name in ("vehicle_acceleration", "vehicle_velocity", "vehicle_displacement", "contact_force",
-                "contact_displacement"):
-        return getattr(res, name)
-    field, quantity = name.split("_")
-    at_points = getattr(res, f"bridge_{quantity}_at_points")
-    return at_points[:, 0] if field == "midspan" else at_points[:, 1:]
-
+#: What a sweep keeps by default: the vehicle's and the midspan's accelerations.
+DEFAULT_SAVEAT = SaveAt(channels=("vehicle_acceleration", "midspan_acceleration"))
 
 class Program(NamedTuple):
     """The static part of a sweep's batched program: what fixes its compiled shape.
@@ -112,7 +85,7 @@ def crossings(beam, vehicle, road, contact, points, factors, speeds, vparams, ke
 
     ``factors`` (chunk, n_elements); ``speeds`` (chunk,) or one speed;
     ``vparams`` vehicle field → (chunk,); ``keys`` (chunk, 2) road keys or
-    one; ``points`` (1 + n_points,) m, midspan first.
+    one; ``points`` (n_points,) m, the ``SaveAt.bridge_points``.
     """
 
     vehicle = program.vehicle if program.vehicle is not None else vehicle
@@ -121,13 +94,13 @@ def crossings(beam, vehicle, road, contact, points, factors, speeds, vparams, ke
         speed = program.speed if program.speed is not None else speed
         veh = dataclasses.replace(vehicle, **vp) if vp else vehicle
         prof = program.road_spec.sample(key) if program.road_spec is not None else road
-        res = simulate(beam.with_stiffness_factors(f), veh, speed=speed, dt=program.dt, road=prof,
+        saveat = SaveAt(channels=program.outputs, bridge_points=points, acceleration=program.acceleration_output)
+        out = simulate(beam.with_stiffness_factors(f), veh, speed=speed, dt=program.dt, road=prof,
                        integrator=program.integrator, contact=contact, approach_length=program.approach_length,
                        duration=program.duration, n_modes=program.n_modes, gravity=program.gravity,
-                       dtype=program.dtype, checkpoint_every=program.checkpoint_every,
-                       acceleration_output=program.acceleration_output, bridge_points=points,
+                       dtype=program.dtype, checkpoint_every=program.checkpoint_every, saveat=saveat,
                        static_correction=program.static_correction)
-        return {name: _channel(res, name) for name in program.outputs}
+        return {name: out[name] for name in program.outputs}
 
     axes = (0, 0 if program.mapped_speed else None, 0, 0 if program.mapped_road else None)
     return jax.vmap(one, in_axes=axes)(factors, speeds, vparams, keys)
@@ -199,22 +172,15 @@ def _open_store(store, manifest: dict, inputs: dict) -> Path:
     return store
 
 
-def _check_outputs(outputs, bridge_points, length: float):
-    """The channel names and the bridge points (m), checked."""
-    outputs = tuple(outputs)
-    if not outputs:
-        raise ValueError("outputs: name at least one channel")
-    for name in outputs:
-        if name not in CHANNELS:
-            raise ValueError(f"outputs: unknown channel {name!r}; allowed: {', '.join(CHANNELS)}")
-    if len(set(outputs)) != len(outputs):
-        raise ValueError(f"outputs: channels repeated in {outputs!r}")
-    points = np.atleast_1d(np.asarray(bridge_points, dtype=float))
-    if any(o.startswith("bridge_") for o in outputs) and points.size == 0:
-        raise ValueError("bridge_points: give positions (m) for the bridge_* channels")
+def _check_saveat(saveat, length: float):
+    """The sweep's ``SaveAt`` (it must name channels) and its bridge points (m), checked."""
+    saveat = check_saveat(saveat)
+    if saveat.channels is None:
+        raise ValueError(f"saveat.channels: a sweep stores channels; name them (one of {', '.join(CHANNELS)})")
+    points = np.atleast_1d(np.asarray(saveat.bridge_points, dtype=float))
     if points.size and not np.all((points >= 0) & (points <= length)):
-        raise ValueError(f"bridge_points: must lie in [0, {length:g}] m, got {points.tolist()}")
-    return outputs, points
+        raise ValueError(f"saveat.bridge_points: must lie in [0, {length:g}] m, got {points.tolist()}")
+    return saveat, points
 
 
 def _check_scenarios(beam, vehicle, stiffness_factors, speed, vehicle_params, road, road_keys):
@@ -308,10 +274,9 @@ def sweep(
     dt: float = 1e-3,
     road: Profile | RandomRoad | None = None,
     *,
-    outputs: Sequence[str] = ("vehicle_acceleration", "midspan_acceleration"),
+    saveat: SaveAt = DEFAULT_SAVEAT,
     vehicle_params: dict[str, Float[ArrayLike, " n_scenarios"]] | None = None,
     road_keys: UInt32[ArrayLike, "n_scenarios 2"] | None = None,
-    bridge_points: Float[ArrayLike, " n_points"] = (),
     integrator: Integrator | None = None,
     contact: ContactLaw | None = None,
     n_modes: int | str | None = "auto",
@@ -323,7 +288,6 @@ def sweep(
     progress: bool = True,
     devices=None,
     checkpoint_every: int | None = 0,
-    acceleration_output: str = "equilibrium",
     static_correction: bool = True,
 ) -> dict:
     """Run a batch of crossings; returns ``{channel: (n_scenarios, n_t, …)}`` plus ``t`` and ``n_samples``.
@@ -334,8 +298,10 @@ def sweep(
     (n_scenarios,) arrays (e.g. ``{"body_mass": masses}``); ``road`` ``None``,
     a ``Profile`` shared by all, or a ``RandomRoad`` drawn per
     scenario from ``road_keys`` (n_scenarios, 2) (default: split of key 0).
-    ``outputs`` names channels of ``CHANNELS``; ``bridge_points`` (m) for
-    the ``bridge_*`` channels. All scenarios run for the longest crossing;
+    ``saveat``: the ``vbijax.SaveAt`` of every crossing, which must name its
+    channels (``CHANNELS``; default vehicle and midspan accelerations), with
+    its ``bridge_points`` (m) for the ``bridge_*`` channels and its
+    ``acceleration``. All scenarios run for the longest crossing;
     samples after a scenario's own end (last axle off the span) are NaN and
     ``n_samples`` (n_scenarios,) gives each one's count.
 
@@ -344,9 +310,8 @@ def sweep(
     those of ``simulate`` (to round-off); a chunk is padded up to a multiple
     of the device count and the padding dropped. ``checkpoint_every`` as in
     ``vbijax.simulate``, default 0 (a sweep is forward-only). ``store``:
-    directory for a resumable run (see module docs). ``n_modes``,
-    ``static_correction`` and ``acceleration_output`` as in
-    ``vbijax.simulate``.
+    directory for a resumable run (see module docs). ``n_modes`` and
+    ``static_correction`` as in ``vbijax.simulate``.
     """
     v.require_x64("sweep")
     if not isinstance(beam, Beam):
@@ -360,17 +325,16 @@ def sweep(
     v.check_positive("dt", dt)
     v.check_nonnegative("approach_length", approach_length)
     chunk_size = v.check_int("chunk_size", chunk_size, 1)
-    outputs, points = _check_outputs(outputs, bridge_points, float(beam.length))
-    check_acceleration_output(acceleration_output)
+    saveat, points = _check_saveat(saveat, float(beam.length))
     n_steps, n_samples = _run_length(beam, vehicle, vparams, speeds, road, float(dt), float(approach_length))
 
     devs = list(jax.local_devices() if devices is None else devices)
     chunk = -(-min(chunk_size, n) // len(devs)) * len(devs)
     program = Program(
-        outputs=outputs, dt=float(dt), duration=n_steps * float(dt),
+        outputs=saveat.channels, dt=float(dt), duration=n_steps * float(dt),
         integrator=HHT() if integrator is None else integrator,
         n_modes=resolve_n_modes(n_modes, beam, float(dt)), dtype=_check_dtype(dtype), approach_length=float(approach_length), gravity=float(gravity),
-        checkpoint_every=checkpoint_every, acceleration_output=acceleration_output,
+        checkpoint_every=checkpoint_every, acceleration_output=saveat.acceleration,
         static_correction=check_static_correction(static_correction, beam),
         road_spec=road if isinstance(road, RandomRoad) else None,
         mapped_speed=bool(np.any(speeds != speeds[0])), mapped_road=isinstance(road, RandomRoad))
@@ -385,8 +349,7 @@ def sweep(
 
     sharding = jax.sharding.NamedSharding(jax.sharding.Mesh(np.array(devs), ("batch",)),
                                           jax.sharding.PartitionSpec("batch"))
-    midspan_first = jnp.concatenate([jnp.atleast_1d(beam.length / 2), jnp.asarray(points)])
-    shared = (beam, None if program.vehicle is not None else vehicle, profile, contact, midspan_first)
+    shared = (beam, None if program.vehicle is not None else vehicle, profile, contact, jnp.asarray(points))
 
     def run(i):
         idx = np.minimum(np.arange(i * chunk, (i + 1) * chunk), n - 1)  # pad with the last scenario
@@ -400,7 +363,7 @@ def sweep(
         multihost_utils.sync_global_devices("vbijax.sweep")
     if store_path is not None:
         return load_sweep(store_path)
-    return {**{k: results[k] for k in outputs}, "t": float(dt) * np.arange(n_steps + 1), "n_samples": n_samples}
+    return {**{k: results[k] for k in saveat.channels}, "t": float(dt) * np.arange(n_steps + 1), "n_samples": n_samples}
 
 
 def _drive_chunks(run, n_chunks: int, n: int, chunk: int, n_samples, store_path, progress: bool):

@@ -18,6 +18,7 @@ import numpy as np
 from jaxtyping import Float, UInt32
 
 from ._memory import check_sweep_memory, memory_terms
+from ._saveat import SaveAt
 from ._scenario import Crossing, Scenario, finish_scenario, load_file, read_crossing
 from ._scenario_tables import TOP_KEYS, axle_offsets, road_samples, road_type, vehicle_dofs
 from ._schema import MISSING, ScenarioError, Table, choice, integer, join
@@ -67,8 +68,9 @@ class SweepPlan:
     def sweep_kwargs(self) -> dict:
         """Keyword arguments of ``vbijax.sweep`` besides beam, vehicle and stiffness factors."""
         s = self.scenario
-        kw = dict(speed=self.speeds, dt=s.dt, road=self.road, outputs=self.outputs,
-                  bridge_points=self.bridge_points, integrator=s.integrator, contact=s.contact, n_modes=s.n_modes,
+        kw = dict(speed=self.speeds, dt=s.dt, road=self.road,
+                  saveat=SaveAt(channels=self.outputs, bridge_points=self.bridge_points), integrator=s.integrator,
+                  contact=s.contact, n_modes=s.n_modes,
                   approach_length=s.approach_length, gravity=s.gravity, chunk_size=self.chunk_size)
         if self.road_keys is not None:
             kw["road_keys"] = self.road_keys
@@ -179,7 +181,7 @@ def _road_seeds(st: Table, road) -> list[int]:
 
 def _outputs(st: Table, L: float) -> tuple[list, list]:
     """``sweep.outputs`` (channel names of ``vbijax.CHANNELS``) and ``sweep.bridge_points`` (m in [0, L])."""
-    from ._sweep import CHANNELS
+    from ._saveat import CHANNELS
 
     outputs = st.array("outputs", ["vehicle_acceleration", "midspan_acceleration"], min_len=1)
     for i, name in enumerate(outputs):
