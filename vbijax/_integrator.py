@@ -48,7 +48,10 @@ class State(NamedTuple):
     velocity, acceleration and the generalised tyre forces on the modes;
     ``vehicle = [y; ẏ; ÿ]`` (3, n_v, *batch); tyre forces ``p`` (n_axles,
     *batch), gap change and contact residual of the current step (the
-    vehicle's generalised forces are ``Lᵀ(P − P_s)``). ``q``, ``qd``,
+    vehicle's generalised forces are ``Lᵀ(P − P_s)``); with the static
+    correction ``left_out`` (n_axles, *batch), the left-out modes'
+    quasi-static deflection ``−R_c P`` at the contacts (else ``None``).
+    ``q``, ``qd``,
     ``qdd``, ``fq``, ``y``, ``yd``, ``ydd`` read the rows.
 
     The rows travel stacked because a step is then a few products with
@@ -62,6 +65,7 @@ class State(NamedTuple):
     p: jax.Array
     gap: jax.Array
     residual: jax.Array
+    left_out: jax.Array | None = None
 
     q = property(lambda self: self.bridge[0])
     qd = property(lambda self: self.bridge[1])
@@ -212,7 +216,10 @@ class _AlphaMethod(Integrator):
         fq = system.bridge_forces(phi_c, p)
         qdd = fq - system.bridge_damping * zq - system.bridge_stiffness * zq
         ydd = _vehicle_equilibrium(stepper, yd0, y0, p) if system.n_vehicle_dof else y0
-        return State(jnp.stack([zq, zq, qdd, fq]), jnp.stack([y0, yd0, ydd]), p, gap, jnp.zeros((), zq.dtype))
+        # The bridge is undeformed at t₀: no left-out deflection either.
+        left_out = None if system.residual_flexibility is None else jnp.zeros_like(p)
+        return State(jnp.stack([zq, zq, qdd, fq]), jnp.stack([y0, yd0, ydd]), p, gap, jnp.zeros((), zq.dtype),
+                     left_out)
 
     def step(self, system, stepper: Stepper, state: State, drive) -> State:
         a1, ks, kv, _, _ = self._coefficients(stepper.dt)
@@ -231,14 +238,16 @@ class _AlphaMethod(Integrator):
 
         phi_c = system.contact_modes(drive)  # (n_axles, n_modes)
         gap0, rate0, s_bridge = system.predicted_gap(phi_c, drive, stepper.inv_bridge, x_bridge[:2], x_vehicle[:2])
-        d_s, d_v = system.flexibilities(s_bridge, stepper, drive, a1 * ks, a1 * kv)
-        if "flexibility" in drive:
-            # The rate's backward difference needs the left-out modes' deflection at the step's start.
-            rate0 = rate0 + matvec(rpad(drive["flexibility_before"], d_s.ndim), state.p) / stepper.dt
+        r_c = system.residual_at_contacts(drive)
+        d_s, d_v = system.flexibilities(s_bridge, stepper, r_c, a1 * ks, a1 * kv)
+        if r_c is not None:
+            # The rate's backward difference from the left-out modes' deflection at the step's start.
+            rate0 = rate0 - state.left_out / stepper.dt
         p, gap, res = system.solve_forces(d_s, d_v, gap0, rate0, state.p)
         fq = system.bridge_forces(phi_c, p)
         vehicle = x_vehicle + rpad(k3[:, None], nd) * matvec(stepper.vehicle_gain, p)[None]
-        return State(x_bridge + stepper.bridge_force_gain * fq[None], vehicle, p, gap, res)
+        left_out = None if r_c is None else -matvec(rpad(r_c, d_s.ndim), p)
+        return State(x_bridge + stepper.bridge_force_gain * fq[None], vehicle, p, gap, res, left_out)
 
 
 def _vehicle_equilibrium(stepper: Stepper, yd, y, p):

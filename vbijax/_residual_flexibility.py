@@ -22,48 +22,75 @@ holding x and y.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.linalg import cho_factor, cho_solve
 from jaxtyping import Array, Float, Int
 
-from ._beam import Beam, hermite, interpolate, locate
+from ._beam import Beam, _element_mass, _mul_node_blocks, _node_blocks, _solve_node_blocks, hermite, interpolate, locate
+from ._small import rpad
 
 
 def residual_flexibility(beam: Beam, phi: Float[Array, "n_dof n_modes"]) -> Float[Array, "n_dof n_dof"]:
     """``R = K⁻¹ − Φ Ω⁻² Φᵀ`` (m/N) on all DOFs (zero rows and columns at constrained ones).
 
     ``phi``: the kept modes of ``beam`` (mass-normalised, its stiffness
-    factors included). Computed as ``R = Pᵀ K⁻¹ P``
-    with the projector ``P = I − M Φ Φᵀ``, which removes the kept modes' part
-    of a load before the solve (Craig & Kurdila 2006): the difference
-    ``K⁻¹ − Φ Ω⁻² Φᵀ`` cancels the first modes' large terms and loses about
-    cond(K)·ε of ``K⁻¹`` (1e-9 of it for the verification beam), this form
-    about as much of ``R`` only (``KΦΩ⁻² = MΦ``: the frequencies are not
-    needed). A beam that is a mechanism has no
-    ``K⁻¹`` (``vbijax.Beam`` refuses to build one).
+    factors included). Computed as ``R = K⁻¹ P`` (= ``Pᵀ K⁻¹ P``) with the
+    projector ``P = I − M Φ Φᵀ``, which removes the kept modes' part of a
+    load before the solve (Craig & Kurdila 2006): the difference ``K⁻¹ − Φ Ω⁻² Φᵀ``
+    cancels the first modes' large terms and loses about cond(K)·ε of
+    ``K⁻¹`` (1e-9 of it for the verification beam), this form about as much
+    of ``R`` only (``KΦΩ⁻² = MΦ``: the frequencies are not needed). ``K`` and
+    ``M`` couple neighbouring nodes only, so the solve is block-tridiagonal,
+    O(n_dof²) (a dense Cholesky solve is O(n_dof³) and measured 3× slower);
+    forming P costs n_dof²·n_modes. A beam that is a mechanism
+    has no ``K⁻¹`` (``vbijax.Beam`` refuses to build one).
     """
-    free = beam.free_dofs
-    k = beam.stiffness_matrix()[np.ix_(free, free)]
-    m = beam.mass_matrix()[np.ix_(free, free)]
-    phi_free = phi[free]
-    projector = jnp.eye(free.size, dtype=k.dtype) - m @ phi_free @ phi_free.T
-    r = projector.T @ cho_solve(cho_factor(k, lower=True), projector)
-    return jnp.zeros((beam.n_dof, beam.n_dof), k.dtype).at[np.ix_(free, free)].set(0.5 * (r + r.T))
+    free = np.zeros(beam.n_dof)
+    free[beam.free_dofs] = 1.0
+    shape = (beam.n_elements + 1, 2, beam.n_dof)
+    stiffness = _node_blocks(beam._element_stiffnesses(), free)
+    mass = _node_blocks(_element_mass(beam.mass_per_length, beam.element_length), np.ones(beam.n_dof))
+
+    def times_mass(x):
+        return _mul_node_blocks(*mass, x.reshape(shape[:2] + x.shape[1:])).reshape(x.shape)
+
+    projector = jnp.diag(jnp.asarray(free, phi.dtype)) - (times_mass(phi) * free[:, None]) @ phi.T
+    x = _solve_node_blocks(*stiffness, projector.reshape(shape)).reshape(beam.n_dof, beam.n_dof) * free[:, None]
+    # Pᵀ X = X − Φ Φᵀ M X, and Φᵀ M K⁻¹ P = Ω⁻² Φᵀ P = 0: the left projection removes round-off only,
+    # no more than the solve's own error (cond(K)·ε of R), so it is left out; symmetry is restored.
+    return 0.5 * (x + x.T)
 
 
-def at_contacts(residual: Float[Array, "n_dof n_dof"], element: Int[Array, "n_t n_axles"],
-                shape: Float[Array, "n_t n_axles 4"]) -> Float[Array, "n_t n_axles n_axles"]:
-    """``R(x_a, x_b)`` between every pair of contact points at every time (m/N).
+def at_contacts(residual: Float[Array, "n_dof n_dof *batch"], element: Int[Array, "n_axles *batch"],
+                shape: Float[Array, "n_axles 4 *batch"]) -> Float[Array, "n_axles n_axles *batch"]:
+    """``R(x_a, x_b)`` between every pair of contact points at one time step (m/N).
 
+    Axes as in the time loop (``vbijax._small``: batch axes last).
     ``element``/``shape``: each contact point's element and its Hermite
-    shape functions, zero for a point off the span (as the time loop's drive
-    holds them). A gather of 4×4 blocks, done once for the whole run
-    outside the time loop.
+    shape functions, zero for a point off the span (the step's drive).
+    Elements shared by the batch, ``(n_axles,)``: one 4×4 slice of R per
+    pair; one per scenario: a gather of the same 16 entries per pair.
+    O(16·n_axles²) per step.
     """
-    idx = 2 * element[..., None] + jnp.arange(4)  # (n_t, m, 4)
-    blocks = residual[idx[:, :, :, None, None], idx[:, None, None, :, :]]  # (n_t, m, 4, m, 4)
-    return jnp.einsum("tai,taibj,tbj->tab", shape, blocks, shape)
+    m = element.shape[0]
+    batch = residual.shape[2:]
+    if element.ndim == 1:
+        zero = jnp.zeros((), element.dtype)
+        blocks = jnp.stack([jnp.stack([
+            jax.lax.dynamic_slice(residual, (2 * element[a], 2 * element[b]) + (zero,) * len(batch), (4, 4) + batch)
+            for b in range(m)]) for a in range(m)])  # (m, m, 4, 4, *batch)
+    else:
+        n_dof = residual.shape[0]
+        idx = 2 * element[:, None] + jnp.arange(4).reshape((1, 4) + (1,) * (element.ndim - 1))  # (m, 4, *batch)
+        flat_idx = idx[:, None, :, None] * n_dof + idx[None, :, None, :]  # (m, m, 4, 4, *batch)
+        full = jnp.broadcast_shapes(batch, flat_idx.shape[4:])
+        flat = jnp.broadcast_to(residual, residual.shape[:2] + full).reshape((n_dof * n_dof,) + full)
+        index = jnp.broadcast_to(flat_idx, flat_idx.shape[:4] + full).reshape((-1,) + full)
+        blocks = jnp.take_along_axis(flat, index, axis=0).reshape((m, m, 4, 4) + full)
+    sa = rpad(shape, blocks.ndim - 2)  # (m, 4, *batch)
+    left = jnp.sum(sa[:, None, :, None] * blocks, axis=2)  # (m, m, 4, *batch): Σ_i N_a,i R_ij
+    return jnp.sum(left * sa[None, :, :], axis=2)
 
 
 def residual_deflection(residual: Float[Array, "n_dof n_dof"], points: Float[Array, " n_points"],

@@ -141,22 +141,30 @@ class CoupledSystem:
         """Generalised tyre forces on the bridge modes, ``−Σ_axles φ(x_c) P`` (total, static part included)."""
         return jnp.sum(phi_c * (-p)[:, None], axis=0)  # negated inside the reduction, not after it
 
-    def flexibilities(self, s_bridge, stepper, drive, kappa_s, kappa_v):
+    def flexibilities(self, s_bridge, stepper, r_c, kappa_s, kappa_v):
         """``(D_s, D_v)`` (n_axles, n_axles, *batch): how the step's gap and its rate respond
         to the new tyre forces, ``s = s₀ − D_s P`` and ``ṡ = ṡ₀ − D_v P``.
 
         ``D_s = κ_s S`` and ``D_v = κ_v S`` with ``S`` the flexibility of the
         bridge modes and the vehicles at the contact points. With the static
-        correction the left-out modes add their quasi-static deflection
-        ``−R_c P`` at the new time, and its backward difference to the rate:
-        ``D_s += R_c``, ``D_v += R_c/Δt``.
+        correction (``r_c``, the left-out modes' flexibility between the
+        contact points, else ``None``) those modes add their quasi-static
+        deflection ``−R_c P`` at the new time, and its backward difference to
+        the rate: ``D_s += R_c``, ``D_v += R_c/Δt``.
         """
         s = s_bridge + stepper.flex_vehicle if self.n_vehicle_dof else s_bridge
         d_s, d_v = kappa_s * s, kappa_v * s
-        if "flexibility" not in drive:
+        if r_c is None:
             return d_s, d_v
-        r = rpad(drive["flexibility"], s.ndim)
-        return d_s + r, d_v + r / stepper.dt
+        r_c = rpad(r_c, s.ndim)
+        return d_s + r_c, d_v + r_c / stepper.dt
+
+    def residual_at_contacts(self, drive):
+        """The left-out modes' flexibility between the step's contact points (n_axles, n_axles,
+        *batch), or ``None`` without the static correction."""
+        if self.residual_flexibility is None:
+            return None
+        return at_contacts(self.residual_flexibility, drive["element"], drive["shape"])
 
     def solve_forces(self, d_s, d_v, gap0, rate0, guess):
         """Tyre forces of the step; ``gap0``/``rate0`` are those with P = 0 added, ``d_s``/``d_v``
@@ -417,19 +425,13 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
     whereas a float32 eigensolve of the beam would not resolve mode 1).
     ``undamaged``: the undamaged beam's eigenpairs where already at hand
     (``vbijax._beam.undamaged_eigen``), else computed here. With
-    ``static_correction`` and a truncated basis, the drive also holds the
-    left-out modes' flexibility between the contact points at each step,
-    ``R_c`` (n_axles, n_axles), gathered here for the whole run.
-    Returns ``(system, stepper, state0, rest, t, x, drive)``.
+    ``static_correction`` and a truncated basis, the system holds the
+    left-out modes' residual flexibility, which the step reads between
+    its contact points. Returns ``(system, stepper, state0, rest, t, x, drive)``.
     """
     system = build_system(beam, moving, contact, gravity, n_modes, undamaged, static_correction)
     t = dt * jnp.arange(n_steps + 1)
     x, drive = _drive(beam, moving, road, t)
-    if system.residual_flexibility is not None:
-        flex = at_contacts(system.residual_flexibility, drive["element"], drive["shape"])
-        # Entry j holds R_c at t_{j-1}, the step's start; at t₀ the bridge is undeformed (no left-out deflection).
-        zero = 0.0 * flex[:1]
-        drive = {**drive, "flexibility": flex, "flexibility_before": jnp.concatenate([zero, zero, flex[1:-1]])}
     first = jax.tree_util.tree_map(lambda a: a[0], drive)
     rest = jax.tree_util.tree_map(lambda a: a[1:], drive)
     stepper = integrator.factorise(system, dt)
@@ -515,7 +517,6 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, *, integra
             beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
             dtype=dtype, undamaged=undamaged, static_correction=static_correction)
         residual = system.residual_flexibility
-        system = dataclasses.replace(system, residual_flexibility=None)  # the loop reads R_c from the drive
 
         shapes = interpolate(system.mode_shapes, points, beam.length, beam.n_elements).astype(state0.bridge.dtype)
 
