@@ -216,84 +216,120 @@ def minimise(fun, problem, params0: dict[str, Float[ArrayLike, "n_starts ..."]],
     """
     n_starts = jax.tree_util.tree_leaves(params0)[0].shape[0]
     if precondition is not None:
-        x0, c = precondition
-        lay = layout(x0)
-        origin = flatten(x0)
-        c = jnp.asarray(c)
-        if c.shape != (origin.size, origin.size):
-            raise ValueError(f"precondition: C must be ({origin.size}, {origin.size}), got {c.shape}")
-        w = Whitened(problem, origin, c, fun, lay)
-        starts = jax.vmap(flatten)(params0) - origin[None, :]
-        xi0 = jnp.linalg.lstsq(c, starts.T)[0].T
-        tr = minimise(_whitened_objective, w, xi0, settings, active=active, progress=progress, desc=desc)
-        return dataclasses.replace(tr, params=jax.vmap(w.params)(tr.params))
+        return _minimise_whitened(fun, problem, params0, settings, precondition, active, progress, desc)
     active = np.ones(n_starts, bool) if active is None else np.asarray(active, bool)
     if active.shape != (n_starts,) or not active.any():
         raise ValueError(f"active: must be {n_starts} bools with at least one True, got {active!r}")
-    params = params0
+    params = last_good = params0
     state = _init(problem, params, fun=fun, settings=settings)
-    done = ~active
-    failed = np.zeros(n_starts, bool)
-    failed_value = np.full(n_starts, np.inf)
-    converged = np.zeros(n_starts, bool)
-    pruned = np.zeros(n_starts, bool)
-    iterations = np.zeros(n_starts, int)
-    history = []
-    last_good = params
+    book = _Starts.begin(active)
     bar = tqdm(total=settings.max_iter, desc=desc, disable=not progress, leave=False)
     try:
         for it in range(settings.max_iter):
-            last = history[-1] if history else np.where(active, 0.0, np.inf)
-            new_params, new_state, value = _step(problem, params, state, jnp.asarray(done), jnp.asarray(last),
-                                                 fun=fun, settings=settings)
+            new_params, new_state, value = _step(problem, params, state, jnp.asarray(book.done),
+                                                 jnp.asarray(book.last()), fun=fun, settings=settings)
             value = np.array(value)
-            bad = ~np.isfinite(value) & ~done
+            bad = book.record(it, value, settings)
             if np.any(bad):
                 # The current point of these starts is unusable: return them to
-                # their last finite iterate and stop them there.
+                # their last finite iterate (``record`` stopped them there).
                 new_params = _select(bad, last_good, new_params)
-                failed_value[bad] = history[-1][bad] if history else np.inf
-                failed |= bad
-                done |= bad
-            value[failed] = failed_value[failed]
-            history.append(value)
-            iterations[~done] = it + 1
-            if it >= settings.patience:
-                with np.errstate(invalid="ignore"):  # inactive starts: inf − inf
-                    decrease = history[-settings.patience - 1] - value
-                newly = (~done) & (decrease < settings.tol)
-                converged |= newly
-                done |= newly
-                if settings.prune and n_starts > 1 and np.any(np.isfinite(value)):
-                    pace = np.maximum(decrease, 0.0) / settings.patience
-                    behind = value - np.min(value[np.isfinite(value)])
-                    hopeless = (~done) & (behind > pace * (settings.max_iter - it - 1))
-                    pruned |= hopeless
-                    done |= hopeless
             last_good, params, state = params, new_params, new_state
             finite = value[np.isfinite(value)]
             bar.update(1)
             bar.set_postfix(objective=f"{finite.min():.6g}" if finite.size else "nan",
-                            running=int(np.count_nonzero(~done)))
-            if np.all(done):
+                            running=int(np.count_nonzero(~book.done)))
+            if np.all(book.done):
                 break
     finally:
         bar.close()
+    params, final = _final(fun, problem, params, state, last_good, book, settings)
+    book.history.append(final)
+    return Trace(params, final, np.asarray(book.history), book.iterations, book.converged, book.pruned)
+
+
+def _minimise_whitened(fun, problem, params0, settings, precondition, active, progress, desc) -> Trace:
+    """``minimise`` in the whitened variables ξ of ``precondition = (x0, C)``: x = x0 + C ξ."""
+    x0, c = precondition
+    lay = layout(x0)
+    origin = flatten(x0)
+    c = jnp.asarray(c)
+    if c.shape != (origin.size, origin.size):
+        raise ValueError(f"precondition: C must be ({origin.size}, {origin.size}), got {c.shape}")
+    w = Whitened(problem, origin, c, fun, lay)
+    starts = jax.vmap(flatten)(params0) - origin[None, :]
+    xi0 = jnp.linalg.lstsq(c, starts.T)[0].T
+    tr = minimise(_whitened_objective, w, xi0, settings, active=active, progress=progress, desc=desc)
+    return dataclasses.replace(tr, params=jax.vmap(w.params)(tr.params))
+
+
+@dataclasses.dataclass
+class _Starts:
+    """What ``minimise`` knows of each start between steps (host-side NumPy, (n_starts,) each)."""
+
+    active: np.ndarray
+    done: np.ndarray
+    failed: np.ndarray
+    failed_value: np.ndarray
+    converged: np.ndarray
+    pruned: np.ndarray
+    iterations: np.ndarray
+    history: list
+
+    @classmethod
+    def begin(cls, active):
+        n = active.shape[0]
+        return cls(active, ~active, np.zeros(n, bool), np.full(n, np.inf), np.zeros(n, bool), np.zeros(n, bool),
+                   np.zeros(n, int), [])
+
+    def last(self) -> np.ndarray:
+        """The previous objective values (0 for active starts before the first step)."""
+        return self.history[-1] if self.history else np.where(self.active, 0.0, np.inf)
+
+    def record(self, it: int, value: np.ndarray, settings: Optimiser) -> np.ndarray:
+        """Book step ``it``'s objective ``value`` (edited in place for failed starts); stops the starts
+        that failed, converged (decrease below ``tol`` over ``patience`` steps) or cannot catch up
+        (``prune``). Returns the starts that failed at this step."""
+        bad = ~np.isfinite(value) & ~self.done
+        if np.any(bad):
+            self.failed_value[bad] = self.history[-1][bad] if self.history else np.inf
+            self.failed |= bad
+            self.done |= bad
+        value[self.failed] = self.failed_value[self.failed]
+        self.history.append(value)
+        self.iterations[~self.done] = it + 1
+        if it >= settings.patience:
+            with np.errstate(invalid="ignore"):  # inactive starts: inf − inf
+                decrease = self.history[-settings.patience - 1] - value
+            newly = (~self.done) & (decrease < settings.tol)
+            self.converged |= newly
+            self.done |= newly
+            if settings.prune and value.shape[0] > 1 and np.any(np.isfinite(value)):
+                pace = np.maximum(decrease, 0.0) / settings.patience
+                behind = value - np.min(value[np.isfinite(value)])
+                hopeless = (~self.done) & (behind > pace * (settings.max_iter - it - 1))
+                self.pruned |= hopeless
+                self.done |= hopeless
+        return bad
+
+
+def _final(fun, problem, params, state, last_good, book: _Starts, settings: Optimiser):
+    """``(params, objective)`` at the end of ``minimise``: inactive starts at ``inf``, failed ones at their
+    last finite value, and a start whose last step diverged back at its previous point."""
     if settings.method == "lbfgs":
         # The zoom line search keeps the objective at its accepted point, i.e. at the
         # final params (a separate evaluation would compile one more program).
         final = np.array(optax.tree_utils.tree_get(state, "value"))
     else:
         # The active starts only: an inactive start is never evaluated.
-        idx = np.flatnonzero(active)
-        final = np.full(n_starts, np.inf)
+        idx = np.flatnonzero(book.active)
+        final = np.full(book.active.shape[0], np.inf)
         final[idx] = np.asarray(_values(problem, jax.tree_util.tree_map(lambda a: a[idx], params), fun=fun))
-    final[~active] = np.inf
-    final[failed] = failed_value[failed]
-    bad = ~np.isfinite(final) & active & ~failed
+    final[~book.active] = np.inf
+    final[book.failed] = book.failed_value[book.failed]
+    bad = ~np.isfinite(final) & book.active & ~book.failed
     if np.any(bad):
         # The last step of a start still running diverged: keep its previous point.
         params = _select(bad, last_good, params)
-        final[bad] = history[-1][bad]
-    history.append(final)
-    return Trace(params, final, np.asarray(history), iterations, converged, pruned)
+        final[bad] = book.history[-1][bad]
+    return params, final

@@ -334,8 +334,21 @@ def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_cha
         import blackjax  # noqa: F401
     except ImportError:  # pragma: no cover - depends on the environment
         raise ImportError('sample_posterior needs blackjax: pip install "vbijax[sampling]"') from None
-    from blackjax.adaptation.step_size import dual_averaging_adaptation
+    level = _checked_options(result, n_samples, n_warmup, n_chains, max_tree_depth, level)
+    key = jax.random.PRNGKey(0) if key is None else key
+    w = _target(result)
+    chains = []
+    bar = tqdm(total=n_chains * (n_warmup + n_samples), desc="posterior", disable=not progress, leave=False)
+    try:
+        for ck in jax.random.split(key, n_chains):
+            chains.append(_one_chain(w, ck, n_warmup, n_samples, max_tree_depth, bar))
+    finally:
+        bar.close()
+    return _samples(w, chains, result, level)
 
+
+def _checked_options(result, n_samples, n_warmup, n_chains, max_tree_depth, level) -> float:
+    """``sample_posterior``'s arguments checked; returns the interval level."""
     require_problem(result, "an inverse.Identification from inverse.identify")
     if result.posterior is None:
         raise ValueError("result: computed with level=None (no posterior); the sampler is preconditioned by the "
@@ -349,8 +362,12 @@ def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_cha
     level = (result.level or 0.9) if level is None else level
     if not 0.0 < level < 1.0:
         raise ValueError(f"level: must lie in (0, 1), got {level!r}")
-    key = jax.random.PRNGKey(0) if key is None else key
+    return level
 
+
+def _target(result) -> Whitened:
+    """The whitened log posterior the chains sample: the softplus-scaled damage weights and the other
+    unknowns about the optimum, preconditioned by the Laplace covariance (module docstring)."""
     problem = dataclasses.replace(result.problem, sigmas=tuple(jnp.asarray(s) for s in result.noise))
     nat = {k: jnp.asarray(v) for k, v in result.params.items()}
     sd = result.posterior.slices["damage"]
@@ -362,45 +379,46 @@ def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_cha
     y = t * (v + jnp.log(-jnp.expm1(-v)))
     start = {**nat, "damage": jnp.maximum(jnp.nan_to_num(y, nan=-jnp.inf), -2.0 * t)}
     chol = np.linalg.cholesky(0.5 * (cov + cov.T) + 1e-12 * np.trace(cov) / cov.shape[0] * np.eye(cov.shape[0]))
-    lay = layout(start)
-    w = Whitened((problem, t), flatten(start), jnp.asarray(chol), _scaled_log_posterior, lay)
+    return Whitened((problem, t), flatten(start), jnp.asarray(chol), _scaled_log_posterior, layout(start))
+
+
+def _blocks(n: int) -> list[int]:
+    return [BLOCK] * (n // BLOCK) + ([n % BLOCK] if n % BLOCK else [])
+
+
+def _one_chain(w, key, n_warmup: int, n_samples: int, max_tree_depth: int, bar) -> dict:
+    """One chain from the optimum: ``n_warmup`` step-size adaptation steps, then ``n_samples`` draws
+    (``xi`` (n_samples, P) whitened), with its divergences, acceptance, mean steps and step size."""
+    from blackjax.adaptation.step_size import dual_averaging_adaptation
 
     init_da, _, final_da = dual_averaging_adaptation(0.8)
-    blocks_w = [BLOCK] * (n_warmup // BLOCK) + ([n_warmup % BLOCK] if n_warmup % BLOCK else [])
-    blocks_s = [BLOCK] * (n_samples // BLOCK) + ([n_samples % BLOCK] if n_samples % BLOCK else [])
-    out = {"xi": [], "div": [], "acc": [], "steps": [], "eps": []}
-    bar = tqdm(total=n_chains * (n_warmup + n_samples), desc="posterior", disable=not progress, leave=False)
-    try:
-        for ck in jax.random.split(key, n_chains):
-            state = _nuts(w, 0.5, max_tree_depth).init(jnp.zeros(w.origin.size))
-            if not np.isfinite(float(state.logdensity)):
-                raise ValueError("result: the log posterior is not finite at the optimum")
-            da = init_da(0.5)
-            keys = iter(jax.random.split(ck, len(blocks_w) + len(blocks_s)))
-            for n in blocks_w:
-                state, da, _ = _chain(w, state, da, jax.random.split(next(keys), n), jnp.asarray(True),
-                                      jnp.asarray(0.5), max_doublings=max_tree_depth)
-                bar.update(n)
-            eps = final_da(da) if n_warmup else jnp.asarray(0.5)
-            xs, div, acc, steps = [], [], [], []
-            for n in blocks_s:
-                state, da, (x, d, a, s) = _chain(w, state, da, jax.random.split(next(keys), n), jnp.asarray(False),
-                                                 jnp.asarray(eps), max_doublings=max_tree_depth)
-                xs.append(x)
-                div.append(d)
-                acc.append(a)
-                steps.append(s)
-                bar.update(n)
-            out["xi"].append(jnp.concatenate(xs))
-            out["div"].append(int(np.sum(np.concatenate([np.asarray(d) for d in div]))))
-            out["acc"].append(float(np.mean(np.concatenate([np.asarray(a) for a in acc]))))
-            out["steps"].append(float(np.mean(np.concatenate([np.asarray(s) for s in steps]))))
-            out["eps"].append(float(eps))
-    finally:
-        bar.close()
+    state = _nuts(w, 0.5, max_tree_depth).init(jnp.zeros(w.origin.size))
+    if not np.isfinite(float(state.logdensity)):
+        raise ValueError("result: the log posterior is not finite at the optimum")
+    da = init_da(0.5)
+    blocks_w, blocks_s = _blocks(n_warmup), _blocks(n_samples)
+    keys = iter(jax.random.split(key, len(blocks_w) + len(blocks_s)))
+    for n in blocks_w:
+        state, da, _ = _chain(w, state, da, jax.random.split(next(keys), n), jnp.asarray(True),
+                              jnp.asarray(0.5), max_doublings=max_tree_depth)
+        bar.update(n)
+    eps = final_da(da) if n_warmup else jnp.asarray(0.5)
+    parts = []
+    for n in blocks_s:
+        state, da, part = _chain(w, state, da, jax.random.split(next(keys), n), jnp.asarray(False),
+                                 jnp.asarray(eps), max_doublings=max_tree_depth)
+        parts.append(part)
+        bar.update(n)
+    xs, div, acc, steps = (list(column) for column in zip(*parts))
+    return {"xi": jnp.concatenate(xs), "div": int(np.sum(np.concatenate([np.asarray(d) for d in div]))),
+            "acc": float(np.mean(np.concatenate([np.asarray(a) for a in acc]))),
+            "steps": float(np.mean(np.concatenate([np.asarray(s) for s in steps]))), "eps": float(eps)}
 
-    draws = _natural(w, jnp.concatenate(out["xi"]))
-    shape = (n_chains, n_samples)
+
+def _samples(w, chains: list[dict], result, level: float) -> PosteriorSamples:
+    """The chains' draws as natural unknowns, packed as ``PosteriorSamples``."""
+    draws = _natural(w, jnp.concatenate([c["xi"] for c in chains]))
+    shape = (len(chains), chains[0]["xi"].shape[0])
     factors = np.asarray(draws["factors"]).reshape(shape + (-1,))
     road = np.asarray(draws["road"]).reshape(shape + (-1,)) if "road" in draws else None
     vehicle = np.asarray(draws["vehicle"]).reshape(shape + np.shape(draws["vehicle"])[1:]) if "vehicle" in draws \
@@ -408,7 +426,7 @@ def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_cha
     return PosteriorSamples(
         samples=factors, stiffness_factors=factors.reshape(-1, factors.shape[-1]).mean(axis=0), road=road,
         vehicle=vehicle, level=float(level), element_length=float(result.element_length),
-        lower_bound=float(problem.basis.lower),
-        step_size=np.asarray(out["eps"]), acceptance=np.asarray(out["acc"]), divergences=np.asarray(out["div"]),
-        mean_steps=np.asarray(out["steps"]),
+        lower_bound=float(result.problem.basis.lower),
+        step_size=np.asarray([c["eps"] for c in chains]), acceptance=np.asarray([c["acc"] for c in chains]),
+        divergences=np.asarray([c["div"] for c in chains]), mean_steps=np.asarray([c["steps"] for c in chains]),
     )
