@@ -1,10 +1,10 @@
 """Where a sweep chunk's time goes: the per-scenario set-up against the time loop.
 
 Verification half car on the 50-element beam, class A road, dt = 1 ms, the default
-basis (``n_modes="auto"``: 15 modes) with and without the static correction, 2 731 samples. A chunk is one call of ``jax.jit(jax.vmap(simulate))`` (what
-``vb.sweep`` runs). The set-up (modes, factorisation, start state, drive) is
-timed as the same program run for a single step; the loop as the difference
-to the full run, per crossing-step.
+basis (``n_modes="auto"``: 15 modes) with and without the static correction, 2 731
+samples. A chunk is one call of ``jax.jit(jax.vmap(simulate))`` (what ``vb.sweep`` runs).
+The set-up (modes, factorisation, start state, drive) is timed as the same program
+run for a single step; the loop as the difference to the full run, per crossing-step.
 
 Run: ``python benchmarks/sweep_breakdown.py [--chunk 128 256 512]``.
 """

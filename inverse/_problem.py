@@ -49,8 +49,9 @@ class ModelSettings:
     over the crossing within ``inverse._observation.PHASE_DRIFT`` rad.
     ``n_modes``: bridge modes kept; ``"auto"`` (default) the rule of
     ``vbijax.simulate`` (``vbijax.auto_n_modes`` at the model step), with
-    the static correction for the modes left out; ``None`` keeps all modes. ``integrator`` (default ``vbijax.HHT()``) and
-    ``contact`` (default ``vbijax.LinearContact()``) as in ``vbijax.simulate``.
+    the static correction for the modes left out; ``None`` keeps all modes.
+    ``integrator`` (default ``vbijax.HHT()``) and ``contact`` (default
+    ``vbijax.LinearContact()``) as in ``vbijax.simulate``.
     """
 
     dt: float | None = None

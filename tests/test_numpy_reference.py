@@ -35,8 +35,8 @@ def both():
     f = vb.zone_factors(beam, 10.0, 12.5, 0.3)
     road = vb.iso8608(jax.random.PRNGKey(0), "A", length=36.0, start=-7.0)
     res = vb.simulate(beam.with_stiffness_factors(f), veh, speed=10.0, dt=1e-3, road=road,
-                      integrator=vb.HHT(alpha=-0.41421), duration=DURATION, saveat=vb.SaveAt(acceleration="algorithmic"),
-                      n_modes=None)
+                      integrator=vb.HHT(alpha=-0.41421), duration=DURATION,
+                      saveat=vb.SaveAt(acceleration="algorithmic"), n_modes=None)
     n_steps = res.t.shape[0] - 1
     ref = simulate_numpy(np.asarray(f), 10.0, 1e-3, np.asarray(road.x), np.asarray(road.elevation),
                          alpha=-0.41421, n_steps=n_steps)

@@ -32,7 +32,8 @@ def setup():
 def _kw(setup):
     beam, veh, factors, speeds, masses = setup
     return dict(speed=speeds, dt=2e-3, road=ROAD, vehicle_params={"body_mass": masses}, chunk_size=3,
-                saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")), progress=False)
+                saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")),
+                progress=False)
 
 
 @pytest.mark.slow
@@ -117,7 +118,8 @@ _CRASH = textwrap.dedent("""
     _sweep._atomic_savez = savez
     vb.sweep(vb.Beam.uniform(**SMALL), vb.HalfCar(**HC_VEHICLE), d["factors"], speed=d["speeds"], dt=2e-3,
              road=ROAD, vehicle_params={{"body_mass": d["masses"]}}, chunk_size=2, store={store!r},
-             saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")), progress=False)
+             saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")),
+             progress=False)
 """)
 
 
@@ -162,7 +164,8 @@ _TWO_DEVICES = textwrap.dedent("""
     d = np.load({inputs!r})
     out = vb.sweep(vb.Beam.uniform(**SMALL), vb.HalfCar(**HC_VEHICLE), d["factors"], speed=d["speeds"], dt=2e-3,
                    road=ROAD, vehicle_params={{"body_mass": d["masses"]}}, chunk_size=3,
-                   saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")), progress=False)
+                   saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")),
+                   progress=False)
     np.savez({result!r}, **{{k: out[k] for k in ("vehicle_acceleration", "midspan_acceleration", "contact_force")}})
 """)
 
@@ -197,7 +200,8 @@ _PROCESS = textwrap.dedent("""
     d = np.load({inputs!r})
     vb.sweep(vb.Beam.uniform(**SMALL), vb.HalfCar(**HC_VEHICLE), d["factors"], speed=d["speeds"], dt=2e-3,
              road=ROAD, vehicle_params={{"body_mass": d["masses"]}}, chunk_size=3, store={store!r},
-             saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")), progress=False)
+             saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")),
+             progress=False)
 """)
 
 

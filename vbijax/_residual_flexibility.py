@@ -62,7 +62,7 @@ def residual_flexibility(beam: Beam, phi: Float[Array, "n_dof n_modes"]) -> Floa
     return 0.5 * (x + x.T)
 
 
-def at_contacts(residual: Float[Array, "n_dof n_dof *batch"], element: Int[Array, "n_axles *batch"],
+def at_contacts(residual: Float[Array, "n_dof n_dof *batch"], element: Int[Array, " n_axles *batch"],
                 shape: Float[Array, "n_axles 4 *batch"]) -> Float[Array, "n_axles n_axles *batch"]:
     """``R(x_a, x_b)`` between every pair of contact points at one time step (m/N).
 

@@ -73,7 +73,8 @@ class SaveAt:
             if pts.ndim > 1:
                 raise ValueError(f"saveat.bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
             if not np.all(np.isfinite(pts)):
-                raise ValueError(f"saveat.bridge_points: must be finite positions (m), got {np.atleast_1d(pts).tolist()}")
+                raise ValueError("saveat.bridge_points: must be finite positions (m), "
+                                 f"got {np.atleast_1d(pts).tolist()}")
             object.__setattr__(self, "bridge_points", tuple(float(x) for x in np.atleast_1d(pts)))
         if self.channels is not None and any(c.startswith("bridge_") for c in self.channels) \
                 and np.shape(self.bridge_points)[-1:] in ((0,), ()):

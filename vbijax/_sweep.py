@@ -48,6 +48,7 @@ FORMAT = "vbijax-sweep/1"
 #: What a sweep keeps by default: the vehicle's and the midspan's accelerations.
 DEFAULT_SAVEAT = SaveAt(channels=("vehicle_acceleration", "midspan_acceleration"))
 
+
 class Program(NamedTuple):
     """The static part of a sweep's batched program: what fixes its compiled shape.
 
@@ -333,7 +334,8 @@ def sweep(
     program = Program(
         outputs=saveat.channels, dt=float(dt), duration=n_steps * float(dt),
         integrator=HHT() if integrator is None else integrator,
-        n_modes=resolve_n_modes(n_modes, beam, float(dt)), dtype=_check_dtype(dtype), approach_length=float(approach_length), gravity=float(gravity),
+        n_modes=resolve_n_modes(n_modes, beam, float(dt)), dtype=_check_dtype(dtype),
+        approach_length=float(approach_length), gravity=float(gravity),
         checkpoint_every=checkpoint_every, acceleration_output=saveat.acceleration,
         static_correction=check_static_correction(static_correction, beam),
         road_spec=road if isinstance(road, RandomRoad) else None,
