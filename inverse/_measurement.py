@@ -153,9 +153,9 @@ class Measurement:
     def noise_level(self) -> Float[np.ndarray, " n_ch"]:
         """Noise standard deviation per channel (n_channels,): ``noise`` if given, else estimated.
 
-        The estimate is the floor of the record's spectrum below its logger's
-        cutoff (``estimate_noise``), where the vehicle's own response is
-        smallest.
+        The estimate is the robust spread of the record's top frequency bands
+        below its logger's cutoff (``estimate_noise``), where the vehicle's own
+        response is smallest.
         """
         if self.noise is not None:
             return np.asarray(self.noise, float)

@@ -11,7 +11,7 @@ f_cut a mode is either far above what a road vehicle excites dynamically
 ω·Δt > 7.5, where the HHT step itself damps it within a few steps: in both
 cases it responds quasi-statically. The two numbers were chosen by measured
 accuracy against all modes on the verification half car (docs' theory page):
-at Δt = 2, 1, 0.5 and 0.25 ms, 16, 16, 20 and 28 of its 100 modes, with
+at Δt = 2, 1, 0.5 and 0.25 ms, 15, 15, 19 and 28 of its 100 modes, with
 vehicle accelerations within 2e-6 and midspan accelerations within 7e-4 of
 their peaks.
 """
