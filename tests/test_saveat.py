@@ -32,6 +32,7 @@ def test_channels_are_the_results_fields_at_the_same_points(run):
     assert out["bridge_displacement"].shape == (full.t.shape[0], 1)
 
 
+@pytest.mark.slow
 def test_a_vmap_of_simulate_gives_what_sweep_stores(small_beam, hc_vehicle, run):
     _, _, keep, kw = run
     factors = np.stack([np.ones(12), np.asarray(vb.zone_factors(small_beam, 8.0, 12.0, 0.3))])
