@@ -220,9 +220,13 @@ class Beam:
         v.check_range("stiffness_factors", f, 0.0, 1.0, low_open=True)
         return dataclasses.replace(self, stiffness_factors=f)
 
-    def _check_stable(self) -> None:
+    def _is_mechanism(self) -> bool:
+        """Whether the undamaged beam (concrete fields) has a rigid-body mode left free: no static solve."""
         omega2 = np.asarray(undamaged_eigen(self)[0])  # cached: the first crossing reuses it
-        if omega2[0] <= 1e-12 * max(omega2[-1], 1.0):
+        return bool(omega2[0] <= 1e-12 * max(omega2[-1], 1.0))
+
+    def _check_stable(self) -> None:
+        if self._is_mechanism():
             raise ValueError(
                 "supports: the beam is a mechanism (a rigid-body mode is left free); "
                 "add supports or spring stiffness"

@@ -676,16 +676,15 @@ def check_static_correction(value, beam: Beam) -> bool:
     """``static_correction`` as a bool; refused for a beam without a static solve (a mechanism)."""
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"static_correction: must be True or False, got {value!r}")
-    if value and v.is_concrete(dataclasses.replace(beam, stiffness_factors=None)):
-        omega2 = np.asarray(undamaged_eigen(beam)[0])
-        if omega2[0] <= 1e-12 * max(omega2[-1], 1.0):
-            raise ValueError("static_correction: the beam's static solve is singular (a mechanism: a rigid-body "
-                             "mode is left free); add supports, or pass static_correction=False")
+    if value and v.is_concrete(dataclasses.replace(beam, stiffness_factors=None)) and beam._is_mechanism():
+        raise ValueError("static_correction: the beam's static solve is singular (a mechanism: a rigid-body "
+                         "mode is left free); add supports, or pass static_correction=False")
     return bool(value)
 
 
 def _check_points(points, beam: Beam):
-    """``SaveAt.bridge_points`` as a float array (n_p,), checked to lie on the span where concrete."""
+    """``SaveAt.bridge_points`` as a float array (n_p,), checked to lie on the span where concrete
+    (``SaveAt`` has checked concrete points to be finite)."""
     concrete = v.is_concrete(points)
     xp = np if concrete else jnp
     pts = xp.atleast_1d(xp.asarray(points, dtype=float))
@@ -693,8 +692,6 @@ def _check_points(points, beam: Beam):
         raise ValueError(f"saveat.bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
     if concrete:
         L = v.concrete_float(beam.length)
-        if not np.all(np.isfinite(pts)):
-            raise ValueError(f"saveat.bridge_points: must be finite positions (m), got {pts.tolist()}")
         if L is not None and not np.all((pts >= 0) & (pts <= L)):
             raise ValueError(f"saveat.bridge_points: must lie in [0, {L:g}] m, got {pts.tolist()}")
     return jnp.asarray(pts)

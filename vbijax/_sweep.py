@@ -42,7 +42,7 @@ from ._road import Profile, RandomRoad
 from ._vehicle import Vehicle
 from ._modal_basis import resolve_n_modes
 from ._saveat import CHANNELS, SaveAt
-from ._simulate import _check_beam, _check_dtype, check_saveat, check_static_correction, simulate
+from ._simulate import _check_beam, _check_dtype, _check_points, check_saveat, check_static_correction, simulate
 
 FORMAT = "vbijax-sweep/1"
 #: What a sweep keeps by default: the vehicle's and the midspan's accelerations.
@@ -173,15 +173,13 @@ def _open_store(store, manifest: dict, inputs: dict) -> Path:
     return store
 
 
-def _check_saveat(saveat, length: float):
-    """The sweep's ``SaveAt`` (it must name channels) and its bridge points (m), checked."""
+def _check_saveat(saveat, beam: Beam):
+    """The sweep's ``SaveAt`` (it must name channels) and its bridge points (m), checked as ``simulate``
+    checks them."""
     saveat = check_saveat(saveat)
     if saveat.channels is None:
         raise ValueError(f"saveat.channels: a sweep stores channels; name them (one of {', '.join(CHANNELS)})")
-    points = np.atleast_1d(np.asarray(saveat.bridge_points, dtype=float))
-    if points.size and not np.all((points >= 0) & (points <= length)):
-        raise ValueError(f"saveat.bridge_points: must lie in [0, {length:g}] m, got {points.tolist()}")
-    return saveat, points
+    return saveat, np.asarray(_check_points(saveat.bridge_points, beam))
 
 
 def _check_scenarios(beam, vehicle, stiffness_factors, speed, vehicle_params, road, road_keys):
@@ -326,7 +324,7 @@ def sweep(
     v.check_positive("dt", dt)
     v.check_nonnegative("approach_length", approach_length)
     chunk_size = v.check_int("chunk_size", chunk_size, 1)
-    saveat, points = _check_saveat(saveat, float(beam.length))
+    saveat, points = _check_saveat(saveat, beam)
     n_steps, n_samples = _run_length(beam, vehicle, vparams, speeds, road, float(dt), float(approach_length))
 
     devs = list(jax.local_devices() if devices is None else devices)
