@@ -36,8 +36,8 @@ class Profile:
     elevation: Float[ArrayLike, " n_stations"]
 
     def __post_init__(self):
-        if self.x is None or self.elevation is None:
-            return
+        if not (v.is_numeric(self.x) and v.is_numeric(self.elevation)):
+            return  # JAX's placeholder leaves (see vbijax._validate.validate_fields)
         if jnp.ndim(self.x) != 1 or jnp.shape(self.x)[0] < 2:
             raise ValueError(f"Profile.x: must be a 1-D array of at least 2 stations, got shape {jnp.shape(self.x)}")
         v.check_shape("Profile.elevation", self.elevation, jnp.shape(self.x))

@@ -26,7 +26,16 @@ def _describe(value) -> str:
     return f"array of shape {arr.shape} with range [{np.nanmin(arr):.6g}, {np.nanmax(arr):.6g}]"
 
 
+def _plain(value) -> bool:
+    """A Python number (checked without NumPy: a warm call's checks cost as much as its run's dispatch)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def check_finite(name: str, value) -> None:
+    if _plain(value):
+        if not math.isfinite(value):
+            raise ValueError(f"{name}: must be finite, got {value!r}")
+        return
     if not is_concrete(value):
         return
     arr = np.asarray(value, dtype=float)
@@ -36,6 +45,8 @@ def check_finite(name: str, value) -> None:
 
 def check_positive(name: str, value) -> None:
     """Finite and > 0 (scalar or every entry of an array)."""
+    if _plain(value) and math.isfinite(value) and value > 0:
+        return
     if not is_concrete(value):
         return
     arr = np.asarray(value, dtype=float)
@@ -45,6 +56,8 @@ def check_positive(name: str, value) -> None:
 
 def check_nonnegative(name: str, value) -> None:
     """Finite and >= 0."""
+    if _plain(value) and math.isfinite(value) and value >= 0:
+        return
     if not is_concrete(value):
         return
     arr = np.asarray(value, dtype=float)
@@ -108,15 +121,53 @@ def isclose_to_grid(value: float, step: float) -> bool:
     return math.isclose(k * step, value, rel_tol=1e-9, abs_tol=1e-9 * max(step, 1.0))
 
 
+def is_numeric(value) -> bool:
+    """A number, an array (NumPy, JAX, a tracer) or a (nested) sequence of them."""
+    if isinstance(value, (list, tuple)):
+        return all(is_numeric(x) for x in value)
+    return isinstance(value, (int, float, complex, np.number, np.ndarray, jax.Array, jax.core.Tracer))
+
+
+_CHECKED: dict = {}
+
+
+def _immutable_leaves(tree):
+    """``(treedef, leaves)`` of ``tree`` when every leaf is an immutable concrete object (a JAX
+    array or a Python number), else ``None``."""
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    if all(isinstance(a, (jax.Array, float, int)) and not isinstance(a, jax.core.Tracer) for a in leaves):
+        return treedef, leaves
+    return None
+
+
+def checked_before(tag: str, tree) -> bool:
+    """Whether ``tree`` is, leaf for leaf, the same immutable objects that ``passed(tag, ...)`` last
+    recorded: a repeated call may skip checks its inputs have passed (reading JAX arrays back
+    costs as much as a warm run's dispatch)."""
+    last, now = _CHECKED.get(tag), _immutable_leaves(tree)
+    return last is not None and now is not None and last[0] == now[0] and len(last[1]) == len(now[1]) and all(
+        a is b for a, b in zip(last[1], now[1]))
+
+
+def passed(tag: str, tree) -> None:
+    """Record that ``tree`` has passed the checks of ``tag`` (``checked_before``)."""
+    now = _immutable_leaves(tree)
+    if now is None:
+        _CHECKED.pop(tag, None)
+    else:
+        _CHECKED[tag] = now
+
+
 def validate_fields(obj, checks: dict) -> None:
     """Run ``checks[field](qualified name, value)`` on a dataclass' fields.
 
-    Skipped as a whole when any field is ``None``: JAX rebuilds pytrees with
-    placeholder leaves (``vmap`` axis specs, ``tree_map`` to ``None``) and
-    those must construct.
+    Skipped as a whole when any field is not a number or array: JAX rebuilds
+    pytrees with placeholder leaves (``vmap`` axis specs, ``tree_map`` to
+    ``None``, the argument descriptions of ``jit(f).lower``) and those must
+    construct.
     """
     values = {name: getattr(obj, name) for name in checks}
-    if any(val is None for val in values.values()):
+    if not all(is_numeric(val) for val in values.values()):
         return
     cls = type(obj).__name__
     for name, check in checks.items():

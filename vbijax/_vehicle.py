@@ -84,8 +84,8 @@ class LinearVehicle(Vehicle):
     dof_names: tuple[str, ...] = ()
 
     def __post_init__(self):
-        if any(getattr(self, f.name) is None for f in dataclasses.fields(self)):
-            return
+        if not all(v.is_numeric(getattr(self, f.name)) for f in dataclasses.fields(self) if f.name != "dof_names"):
+            return  # JAX's placeholder leaves (see vbijax._validate.validate_fields)
         n = jnp.shape(self.mass)[0] if jnp.ndim(self.mass) == 2 else -1
         if jnp.shape(self.mass) != (n, n) or n < 0:
             raise ValueError(f"LinearVehicle.mass: must be a square (n, n) matrix, got shape {jnp.shape(self.mass)}")
