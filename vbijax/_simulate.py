@@ -32,6 +32,7 @@ from ._residual_flexibility import at_contacts, residual_deflection, residual_fl
 from ._road import Profile
 from ._saveat import SaveAt, select_channels
 from ._small import matvec, rpad
+from ._step_buckets import is_eager, run_length, signature, trim_steps
 from ._vehicle import MovingForce, MovingVehicle, Vehicle, exit_time, step_count
 
 
@@ -416,7 +417,7 @@ def _cast(tree, dtype):
 
 
 def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes, dtype=None, undamaged=None,
-            static_correction=False):
+            static_correction=False, n_valid=None):
     """Everything the time loop needs, built once outside it (traceable).
 
     The modal decomposition and the static start are always computed in
@@ -427,10 +428,14 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
     (``vbijax._beam.undamaged_eigen``), else computed here. With
     ``static_correction`` and a truncated basis, the system holds the
     left-out modes' residual flexibility, which the step reads between
-    its contact points. Returns ``(system, stepper, state0, rest, t, x, drive)``.
+    its contact points. ``n_valid`` (≤ ``n_steps``, may be traced): the
+    run's own step count when ``n_steps`` is a bucket's (``bucket_steps``);
+    the drive stops at its end time, and the steps after it are trimmed by
+    the caller. Returns ``(system, stepper, state0, rest, t, x, drive)``.
     """
     system = build_system(beam, moving, contact, gravity, n_modes, undamaged, static_correction)
-    t = dt * jnp.arange(n_steps + 1)
+    steps = jnp.arange(n_steps + 1)
+    t = dt * (steps if n_valid is None else jnp.minimum(steps, n_valid))
     x, drive = _drive(beam, moving, road, t)
     first = jax.tree_util.tree_map(lambda a: a[0], drive)
     rest = jax.tree_util.tree_map(lambda a: a[1:], drive)
@@ -509,13 +514,13 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
 
 @partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
                                    "acceleration_output", "static_correction", "channels", "midspan_first"))
-def _run(beam, moving, road, contact, dt, gravity, undamaged, points, *, integrator, n_steps, n_modes, dtype=None,
-         checkpoint_every=None, acceleration_output="equilibrium", static_correction=False, channels=None,
+def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=None, *, integrator, n_steps, n_modes,
+         dtype=None, checkpoint_every=None, acceleration_output="equilibrium", static_correction=False, channels=None,
          midspan_first=False) -> Result | dict:
     def core(beam, moving, road, contact, dt, gravity, undamaged, points):
         system, stepper, state0, rest, t, x, drive = prepare(
             beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
-            dtype=dtype, undamaged=undamaged, static_correction=static_correction)
+            dtype=dtype, undamaged=undamaged, static_correction=static_correction, n_valid=n_valid)
         residual = system.residual_flexibility
 
         shapes = interpolate(system.mode_shapes, points, beam.length, beam.n_elements).astype(state0.bridge.dtype)
@@ -616,6 +621,13 @@ def simulate(
     the output points (``vbijax._residual_flexibility``), so that the static
     deflection is exact whatever ``n_modes``; ``False`` drops them.
 
+    Called eagerly, the first step count of a program runs as it is and
+    any other on a bucket of step counts (at most 25 % more steps, four
+    buckets per doubling; ``vbijax._step_buckets``), so that a loop over
+    speeds compiles a few programs, not one per speed; the extra steps are
+    trimmed from the result. Under a caller's ``jit``, ``vmap`` or ``grad``
+    it runs its own step count.
+
     At t = 0 the vehicles are at rest in static equilibrium on the road, the
     bridge undeformed. Works under ``jit``, ``vmap`` and ``grad``; computes in
     float64 (enable JAX's x64 mode). Under ``vmap`` the scenarios run in
@@ -626,10 +638,10 @@ def simulate(
     v.require_x64("simulate")
     if not isinstance(beam, Beam):
         raise ValueError(f"beam: must be a vb.Beam, got {type(beam).__name__}")
-    integrator = HHT() if integrator is None else integrator
+    integrator = _HHT if integrator is None else integrator
     if not isinstance(integrator, Integrator):
         raise ValueError(f"integrator: must be vb.HHT or vb.Newmark, got {type(integrator).__name__}")
-    contact = LinearContact() if contact is None else contact
+    contact = _LINEAR if contact is None else contact
     if not isinstance(contact, ContactLaw):
         raise ValueError(f"contact: must be vb.LinearContact or vb.SmoothContact, got {type(contact).__name__}")
     if road is not None and not isinstance(road, Profile):
@@ -657,11 +669,22 @@ def simulate(
     saveat = check_saveat(saveat)
     points = _check_points(saveat.points(beam.length), beam)
     static_correction = check_static_correction(static_correction, beam)
-    return _run(beam, moving, road, contact, v.as_float(dt), v.as_float(gravity), undamaged_eigen(beam), points,
-                integrator=integrator, n_steps=n_steps, n_modes=n_modes, dtype=dtype,
-                checkpoint_every=checkpoint_every, acceleration_output=saveat.acceleration,
-                static_correction=static_correction, channels=saveat.channels, midspan_first=saveat.midspan_first)
+    static = dict(integrator=integrator, n_modes=n_modes, dtype=dtype, checkpoint_every=checkpoint_every,
+                  acceleration_output=saveat.acceleration, static_correction=static_correction,
+                  channels=saveat.channels, midspan_first=saveat.midspan_first)
+    gravity = np.float64(gravity) if v.is_concrete(gravity) else gravity
+    dynamic = (beam, moving, road, contact, np.float64(dt), gravity, undamaged_eigen(beam), points)
+    # Called eagerly (no caller's trace), a step count other than the first met by this program
+    # runs on a bucket's, so that nearby speeds share one compiled program; under a trace, its own.
+    eager = is_eager(dynamic)
+    n_run = run_length(n_steps, signature(tuple(static.items()), dynamic)) if eager else n_steps
+    out = _run(*dynamic, np.int32(n_steps) if eager else None, n_steps=n_run, **static)
+    return out if n_run == n_steps else trim_steps(out, n_steps + 1)
 
+
+#: The defaults, built once (a construction's checks cost as much as a warm run's dispatch).
+_HHT = HHT()
+_LINEAR = LinearContact()
 
 def check_saveat(saveat) -> SaveAt:
     """``saveat`` as a ``SaveAt`` (``None``: the default one)."""
@@ -694,7 +717,7 @@ def _check_points(points, beam: Beam):
         L = v.concrete_float(beam.length)
         if L is not None and not np.all((pts >= 0) & (pts <= L)):
             raise ValueError(f"saveat.bridge_points: must lie in [0, {L:g}] m, got {pts.tolist()}")
-    return jnp.asarray(pts)
+    return pts
 
 
 def _check_dtype(dtype):
@@ -710,11 +733,14 @@ def _check_dtype(dtype):
 
 
 def _check_beam(beam: Beam) -> None:
+    if v.checked_before("simulate.beam", beam):
+        return
     v.check_positive("beam.length", beam.length)
     v.check_positive("beam.flexural_rigidity", beam.flexural_rigidity)
     v.check_positive("beam.mass_per_length", beam.mass_per_length)
     v.check_shape("beam.stiffness_factors", beam.stiffness_factors, (beam.n_elements,))
     v.check_range("beam.stiffness_factors", beam.stiffness_factors, 0.0, 1.0, low_open=True)
+    v.passed("simulate.beam", beam)
 
 
 def check_road_covers(road: Profile, moving: Sequence[MovingVehicle], t_end: float) -> None:
