@@ -1,5 +1,7 @@
 """Bad input: a ValueError naming the field and its allowed range, before tracing."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -116,3 +118,24 @@ def test_constructors_accept_tracers(qc_beam):
                            road=road).vehicle_acceleration
 
     assert np.all(np.isfinite(np.asarray(f(1200.0, 5e5, 0.2))))
+
+
+def test_ahead_of_time_lowering_takes_vehicles_and_roads(small_beam):
+    # jit(f).lower rebuilds the arguments with placeholder leaves: their checks must let them pass.
+    car = vb.HalfCar(**HC_VEHICLE)
+    road = vb.iso8608(jax.random.PRNGKey(0), "A", length=small_beam.length + 14.0, start=-7.0)
+
+    def run(car, road):
+        return vb.simulate(small_beam, car, speed=12.0, dt=4e-3, road=road, n_modes=4, duration=2.0).vehicle_acceleration
+
+    text = jax.jit(run).lower(car, road).as_text()
+    assert "while" in text or "scan" in text
+
+
+def test_a_beam_that_failed_its_checks_fails_them_again(small_beam):
+    # A repeated call skips the checks of a beam that passed them, never of one that failed.
+    car = vb.HalfCar(**HC_VEHICLE)
+    bad = dataclasses.replace(small_beam, stiffness_factors=jnp.full(small_beam.n_elements, 1.5))
+    for _ in range(2):
+        with pytest.raises(ValueError, match=r"beam.stiffness_factors: must lie in \(0, 1\]"):
+            vb.simulate(bad, car, speed=12.0, dt=4e-3)
