@@ -126,7 +126,8 @@ def test_ahead_of_time_lowering_takes_vehicles_and_roads(small_beam):
     road = vb.iso8608(jax.random.PRNGKey(0), "A", length=small_beam.length + 14.0, start=-7.0)
 
     def run(car, road):
-        return vb.simulate(small_beam, car, speed=12.0, dt=4e-3, road=road, n_modes=4, duration=2.0).vehicle_acceleration
+        res = vb.simulate(small_beam, car, speed=12.0, dt=4e-3, road=road, n_modes=4, duration=2.0)
+        return res.vehicle_acceleration
 
     text = jax.jit(run).lower(car, road).as_text()
     assert "while" in text or "scan" in text
