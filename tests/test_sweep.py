@@ -1,5 +1,7 @@
 """vb.sweep: agreement with simulate, chunking, resumable stores, sharding, bad input."""
 
+import fcntl
+import json
 import signal
 import subprocess
 import sys
@@ -149,6 +151,20 @@ def test_store_resumes_after_sigkill_bit_identical(setup, tmp_path):
         vb.sweep(beam, veh, factors * 0.99, **kw, store=store)
     with pytest.raises(ValueError, match="store: .* is a file"):
         vb.sweep(beam, veh, factors, **kw, store=tmp_path / "in.npz")
+    # The killed sweep's lock died with it (it resumed above); a live writer's lock is refused.
+    with open(store / "writer.0.lock", "a+") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        held.truncate(0)
+        held.write("pid 1 on elsewhere")
+        held.flush()
+        with pytest.raises(ValueError, match=r"store: .* is being written by another sweep \(pid 1 on elsewhere"):
+            vb.sweep(beam, veh, factors, **kw, store=store)
+    # A store of another format version is refused by name, by the reader and the writer.
+    manifest = json.loads((store / "manifest.json").read_text())
+    (store / "manifest.json").write_text(json.dumps({**manifest, "format": "vbijax-sweep/0"}))
+    for call in (lambda: vb.load_sweep(store), lambda: vb.sweep(beam, veh, factors, **kw, store=store)):
+        with pytest.raises(ValueError, match="store: .* is in format 'vbijax-sweep/0'; this vbijax reads and writes"):
+            call()
 
 
 _TWO_DEVICES = textwrap.dedent("""

@@ -11,17 +11,22 @@ the local devices; chunks run one after the other (one chunk's program
 already keeps the cores busy, see ``_drive_chunks``). With ``store=PATH``
 each finished chunk is written atomically (temporary file + rename) beside a
 manifest of the inputs, so an interrupted sweep resumes where it stopped and
-ends bit-identical to an uninterrupted one. In
+ends bit-identical to an uninterrupted one; while it writes, each process holds
+a lock on the store (``_writer_lock``), so a second sweep on it is refused. In
 a multi-process job (``jax.distributed.initialize()``) process ``p`` of ``P``
 runs chunks ``p, p + P, …`` into the shared store.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import fcntl
 import hashlib
 import json
 import mmap
+import os
+import socket
 from functools import partial
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -160,7 +165,8 @@ def _open_store(store, manifest: dict, inputs: dict) -> Path:
             old = json.loads(mpath.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
             raise ValueError(f"store: cannot read {mpath}: {exc}") from None
-        if old.get("format") != FORMAT or old.get("inputs_hash") != manifest["inputs_hash"]:
+        _check_format(store, old)
+        if old.get("inputs_hash") != manifest["inputs_hash"]:
             raise ValueError(
                 f"store: {store} holds a sweep of different inputs (manifest hash {old.get('inputs_hash', '?')[:12]}…,"
                 f" this sweep {manifest['inputs_hash'][:12]}…); use another path or delete the store")
@@ -171,6 +177,40 @@ def _open_store(store, manifest: dict, inputs: dict) -> Path:
     _atomic_savez(store / "inputs.npz", **inputs)
     _atomic_write_text(mpath, json.dumps(manifest, indent=1, sort_keys=True))
     return store
+
+
+def _check_format(store: Path, manifest: dict) -> None:
+    """Refuse a store whose manifest names another store format than this vbijax's ``FORMAT``."""
+    if manifest.get("format") != FORMAT:
+        raise ValueError(f"store: {store} is in format {manifest.get('format')!r}; this vbijax reads and writes "
+                         f"{FORMAT!r}: open it with the vbijax version that wrote it, or use another path")
+
+
+@contextlib.contextmanager
+def _writer_lock(store: Path | None):
+    """Hold this process's writer lock on ``store`` (``writer.<process index>.lock``) while the block
+    runs; refuse a store another sweep is writing. An advisory ``flock``: the system drops it when
+    its holder ends, however it ends (a SIGKILLed sweep leaves no stale lock to resume past)."""
+    if store is None:
+        yield
+        return
+    path = store / f"writer.{jax.process_index()}.lock"
+    fh = open(path, "a+", encoding="utf-8")
+    try:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            raise ValueError(f"store: {store} is being written by another sweep ({holder}; lock {path.name}); "
+                             "wait for it to finish, or use another path") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"pid {os.getpid()} on {socket.gethostname()}")
+        fh.flush()
+        yield
+    finally:
+        fh.close()
 
 
 def _check_saveat(saveat, beam: Beam):
@@ -358,7 +398,8 @@ def sweep(
         args = jax.device_put(args, sharding if len(devs) > 1 else None)
         return crossings(*shared, *args, program=program)
 
-    results = _drive_chunks(run, manifest["n_chunks"], n, chunk, n_samples, store_path, progress)
+    with _writer_lock(store_path):
+        results = _drive_chunks(run, manifest["n_chunks"], n, chunk, n_samples, store_path, progress)
     if jax.process_count() > 1:
         multihost_utils.sync_global_devices("vbijax.sweep")
     if store_path is not None:
@@ -442,8 +483,7 @@ def load_sweep(path) -> dict:
     if not mpath.is_file():
         raise ValueError(f"store: no sweep manifest at {mpath}")
     manifest = json.loads(mpath.read_text(encoding="utf-8"))
-    if manifest.get("format") != FORMAT:
-        raise ValueError(f"store: {store} is not a {FORMAT} store")
+    _check_format(store, manifest)
     missing = [i for i in range(manifest["n_chunks"]) if not _chunk_path(store, i).exists()]
     if missing:
         raise ValueError(f"store: {store} is incomplete ({len(missing)} of {manifest['n_chunks']} chunks missing); "
