@@ -686,6 +686,7 @@ def simulate(
 _HHT = HHT()
 _LINEAR = LinearContact()
 
+
 def check_saveat(saveat) -> SaveAt:
     """``saveat`` as a ``SaveAt`` (``None``: the default one)."""
     if saveat is None:

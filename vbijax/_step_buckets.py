@@ -11,9 +11,10 @@ held at the run's own end time for the extra steps, returning the first
 ``n_steps + 1`` output times (``trim_steps``). So a repeated call costs its
 own run, and a loop over speeds compiles once plus once per bucket. The
 steps a run keeps are computed by the same operations as without the extra
-ones, whose state never reaches them (the scan is causal). Under a caller's trace (``jit``,
-``vmap``, ``grad``) the run keeps its own step count: the caller's program
-is compiled once for its shapes anyway, and should not pay for extra steps.
+ones, whose state never reaches them (the scan is causal). Under a caller's
+trace (``jit``, ``vmap``, ``grad``) the run keeps its own step count: the
+caller's program is compiled once for its shapes anyway, and should not pay
+for extra steps.
 """
 
 from __future__ import annotations
