@@ -152,7 +152,7 @@ def test_store_resumes_after_sigkill_bit_identical(setup, tmp_path):
     with pytest.raises(ValueError, match="store: .* is a file"):
         vb.sweep(beam, veh, factors, **kw, store=tmp_path / "in.npz")
     # The killed sweep's lock died with it (it resumed above); a live writer's lock is refused.
-    with open(store / "writer.0.lock", "a+") as held:
+    with open(tmp_path / "store.writer.0.lock", "a+") as held:
         fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
         held.truncate(0)
         held.write("pid 1 on elsewhere")

@@ -188,13 +188,16 @@ def _check_format(store: Path, manifest: dict) -> None:
 
 @contextlib.contextmanager
 def _writer_lock(store: Path | None):
-    """Hold this process's writer lock on ``store`` (``writer.<process index>.lock``) while the block
-    runs; refuse a store another sweep is writing. An advisory ``flock``: the system drops it when
-    its holder ends, however it ends (a SIGKILLed sweep leaves no stale lock to resume past)."""
+    """Hold this process's writer lock on ``store`` (the file ``<store>.writer.<process index>.lock``
+    beside it, so that it is taken before the store is created) while the block runs; refuse a
+    store another sweep is writing. An advisory ``flock``: the system drops it when its holder
+    ends, however it ends (a SIGKILLed sweep leaves no stale lock to resume past)."""
     if store is None:
         yield
         return
-    path = store / f"writer.{jax.process_index()}.lock"
+    store = store.resolve()  # a real name and parent, also for "." or "store/"
+    store.parent.mkdir(parents=True, exist_ok=True)
+    path = store.parent / f"{store.name}.writer.{jax.process_index()}.lock"
     fh = open(path, "a+", encoding="utf-8")
     try:
         try:
@@ -385,20 +388,21 @@ def sweep(
     inputs = {"stiffness_factors": factors, "speed": speeds, "road_keys": keys, "n_samples": n_samples,
               **{f"vehicle_params.{k}": a for k, a in vparams.items()}}
     manifest = _manifest((beam, vehicle, profile, contact), program, road, points, chunk, n_steps, vparams, inputs, n)
-    store_path = _open_shared_store(store, manifest, inputs)
+    # The lock first: two sweeps never create or fill one store at the same time.
+    with _writer_lock(None if store is None else Path(store)):
+        store_path = _open_shared_store(store, manifest, inputs)
 
-    sharding = jax.sharding.NamedSharding(jax.sharding.Mesh(np.array(devs), ("batch",)),
-                                          jax.sharding.PartitionSpec("batch"))
-    shared = (beam, None if program.vehicle is not None else vehicle, profile, contact, jnp.asarray(points))
+        sharding = jax.sharding.NamedSharding(jax.sharding.Mesh(np.array(devs), ("batch",)),
+                                              jax.sharding.PartitionSpec("batch"))
+        shared = (beam, None if program.vehicle is not None else vehicle, profile, contact, jnp.asarray(points))
 
-    def run(i):
-        idx = np.minimum(np.arange(i * chunk, (i + 1) * chunk), n - 1)  # pad with the last scenario
-        args = (factors[idx], speeds[idx] if program.mapped_speed else speeds[0],
-                {k: a[idx] for k, a in vparams.items()}, keys[idx] if program.mapped_road else keys[0])
-        args = jax.device_put(args, sharding if len(devs) > 1 else None)
-        return crossings(*shared, *args, program=program)
+        def run(i):
+            idx = np.minimum(np.arange(i * chunk, (i + 1) * chunk), n - 1)  # pad with the last scenario
+            args = (factors[idx], speeds[idx] if program.mapped_speed else speeds[0],
+                    {k: a[idx] for k, a in vparams.items()}, keys[idx] if program.mapped_road else keys[0])
+            args = jax.device_put(args, sharding if len(devs) > 1 else None)
+            return crossings(*shared, *args, program=program)
 
-    with _writer_lock(store_path):
         results = _drive_chunks(run, manifest["n_chunks"], n, chunk, n_samples, store_path, progress)
     if jax.process_count() > 1:
         multihost_utils.sync_global_devices("vbijax.sweep")
