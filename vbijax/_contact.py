@@ -22,10 +22,12 @@ from __future__ import annotations
 import abc
 import dataclasses
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import ArrayLike, Float
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
 
 from . import _validate as v
 from ._small import eye_like, matvec, solve_small
@@ -102,34 +104,77 @@ class SmoothContact(ContactLaw):
         return self.smoothing_length * (z + jnp.log(-jnp.expm1(-z)))
 
 
-def solve_axle_forces(law, s0, sdot0, d_s, d_v, k, c, delta_s, guess):
+class GapResponse(NamedTuple):
+    """How a step's gap change and its rate respond to the new tyre forces ``P`` (n_axles, *batch):
+
+        s = s₀ − (κ_s S + R) P,    ṡ = ṡ₀ − (κ_v S + R/Δt) P,
+
+    with ``S`` (n_axles, n_axles, *batch) the flexibility of the coupled
+    system's kept modes and vehicles seen from the contact points, ``κ_s``,
+    ``κ_v`` the integrator's scalings of it, and ``R`` the left-out modes'
+    quasi-static flexibility between the contact points (the static
+    correction; its backward difference enters the rate), or ``None``.
+    Axes as in ``vbijax._small`` (batch axes last). Kept factored: without
+    ``R`` a step scales ``S`` once, as ``(k κ_s + c κ_v) S``.
+    """
+
+    flexibility: Array
+    kappa_s: ArrayLike
+    kappa_v: ArrayLike
+    dt: ArrayLike
+    residual: Array | None = None
+
+    def apply(self, p):
+        """``((κ_s S + R) P, (κ_v S + R/Δt) P)``: what the forces ``p`` take off the gap and its rate."""
+        sp = matvec(self.flexibility, p)
+        ds, dv = self.kappa_s * sp, self.kappa_v * sp
+        if self.residual is None:
+            return ds, dv
+        rp = matvec(self.residual, p)
+        return ds + rp, dv + rp / self.dt
+
+    def system(self, k, c):
+        """``I + k (κ_s S + R) + c (κ_v S + R/Δt)`` (rows scaled by ``k``, ``c`` (n_axles,)): the
+        Jacobian of ``P − law(δ_s + s, ṡ)`` for a law of tangents ``k``, ``c``."""
+        out = eye_like(self.flexibility) + (k * self.kappa_s + c * self.kappa_v)[:, None] * self.flexibility
+        if self.residual is None:
+            return out
+        return out + (k + c / self.dt)[:, None] * self.residual
+
+    def take(self, rows, cols) -> "GapResponse":
+        """The response of the gaps at ``rows`` to the forces at ``cols`` (NumPy index arrays)."""
+        sub = np.ix_(rows, cols)
+        return self._replace(flexibility=self.flexibility[sub],
+                             residual=None if self.residual is None else self.residual[sub])
+
+
+def solve_axle_forces(law, s0, sdot0, response: GapResponse, k, c, delta_s, guess):
     """Tyre forces ``P`` (n_axles,) that satisfy the contact law within a time step.
 
     Inside an implicit step the gap responds linearly to the forces,
-    ``s = s0 − D_s P`` and ``ṡ = ṡ0 − D_v P``, with ``D_s = κ_s S`` and
-    ``D_v = κ_v S`` for ``S = Gᵀ A⁻¹ G`` the (n_axles, n_axles) flexibility
-    of the coupled system seen from the contact points (plus the static
-    correction's quasi-static part, ``CoupledSystem.flexibilities``;
-    physical axes first, any batch axes last, as in ``vbijax._small``).
-    This solves ``P = law(δ_s + s, ṡ)``: exactly in one linear solve for the
-    linear law, by ``law.iterations`` Newton steps from ``guess`` for the
-    smooth one. Returns ``(P, s, ṡ, residual)``.
+    ``s = s0 − D_s P`` and ``ṡ = ṡ0 − D_v P`` (``response``, a
+    ``GapResponse``: ``D_s = κ_s S + R``, ``D_v = κ_v S + R/Δt`` with
+    ``S = Gᵀ A⁻¹ G`` the (n_axles, n_axles) flexibility of the coupled
+    system seen from the contact points and ``R`` the static correction's
+    quasi-static part; physical axes first, any batch axes last, as in
+    ``vbijax._small``). This solves ``P = law(δ_s + s, ṡ)``: exactly in one
+    linear solve for the linear law, by ``law.iterations`` Newton steps from
+    ``guess`` for the smooth one. Returns ``(P, s, ṡ, residual)``.
     """
-    eye = eye_like(d_s)
     if law.linear:
-        p = solve_small(eye + k[:, None] * d_s + c[:, None] * d_v, law.force(delta_s + s0, sdot0, k, c))
-        s, sdot = s0 - matvec(d_s, p), sdot0 - matvec(d_v, p)
-        return p, s, sdot, jnp.zeros(s0.shape[1:], s0.dtype)
+        p = solve_small(response.system(k, c), law.force(delta_s + s0, sdot0, k, c))
+        ds, dv = response.apply(p)
+        return p, s0 - ds, sdot0 - dv, jnp.zeros(s0.shape[1:], s0.dtype)
 
     def residual(p):
-        s = s0 - matvec(d_s, p)
-        sdot = sdot0 - matvec(d_v, p)
+        ds, dv = response.apply(p)
+        s, sdot = s0 - ds, sdot0 - dv
         return p - law.force(delta_s + s, sdot, k, c), s, sdot
 
     def newton(_, p):
         r, s, sdot = residual(p)
         tk, tc = law.tangent(delta_s + s, sdot, k, c)
-        return p - solve_small(eye + tk[:, None] * d_s + tc[:, None] * d_v, r)
+        return p - solve_small(response.system(tk, tc), r)
 
     p = jax.lax.fori_loop(0, law.iterations, newton, guess)
     r, s, sdot = residual(p)

@@ -239,14 +239,14 @@ class _AlphaMethod(Integrator):
         phi_c = system.contact_modes(drive)  # (n_axles, n_modes)
         gap0, rate0, s_bridge = system.predicted_gap(phi_c, drive, stepper.inv_bridge, x_bridge[:2], x_vehicle[:2])
         r_c = system.residual_at_contacts(drive)
-        d_s, d_v = system.flexibilities(s_bridge, stepper, r_c, a1 * ks, a1 * kv)
+        response = system.gap_response(s_bridge, stepper, r_c, a1 * ks, a1 * kv)
         if r_c is not None:
             # The rate's backward difference from the left-out modes' deflection at the step's start.
             rate0 = rate0 - state.left_out / stepper.dt
-        p, gap, res = system.solve_forces(d_s, d_v, gap0, rate0, state.p)
+        p, gap, res = system.solve_forces(response, gap0, rate0, state.p)
         fq = system.bridge_forces(phi_c, p)
         vehicle = x_vehicle + rpad(k3[:, None], nd) * matvec(stepper.vehicle_gain, p)[None]
-        left_out = None if r_c is None else -matvec(rpad(r_c, d_s.ndim), p)
+        left_out = None if r_c is None else -matvec(response.residual, p)
         return State(x_bridge + stepper.bridge_force_gain * fq[None], vehicle, p, gap, res, left_out)
 
 

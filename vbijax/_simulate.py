@@ -25,7 +25,7 @@ from . import _validate as v
 from ._batching import split_leading, vmap_batch_last, vmap_in_chunks
 from ._beam import Beam, hermite, interpolate, locate, undamaged_eigen
 from ._xla_flags import small_loops
-from ._contact import ContactLaw, LinearContact, solve_axle_forces
+from ._contact import ContactLaw, GapResponse, LinearContact, solve_axle_forces
 from ._integrator import HHT, Integrator, equilibrium_acceleration
 from ._modal_basis import resolve_n_modes
 from ._residual_flexibility import at_contacts, residual_deflection, residual_flexibility
@@ -142,23 +142,16 @@ class CoupledSystem:
         """Generalised tyre forces on the bridge modes, ``−Σ_axles φ(x_c) P`` (total, static part included)."""
         return jnp.sum(phi_c * (-p)[:, None], axis=0)  # negated inside the reduction, not after it
 
-    def flexibilities(self, s_bridge, stepper, r_c, kappa_s, kappa_v):
-        """``(D_s, D_v)`` (n_axles, n_axles, *batch): how the step's gap and its rate respond
-        to the new tyre forces, ``s = s₀ − D_s P`` and ``ṡ = ṡ₀ − D_v P``.
-
-        ``D_s = κ_s S`` and ``D_v = κ_v S`` with ``S`` the flexibility of the
-        bridge modes and the vehicles at the contact points. With the static
-        correction (``r_c``, the left-out modes' flexibility between the
-        contact points, else ``None``) those modes add their quasi-static
-        deflection ``−R_c P`` at the new time, and its backward difference to
-        the rate: ``D_s += R_c``, ``D_v += R_c/Δt``.
+    def gap_response(self, s_bridge, stepper, r_c, kappa_s, kappa_v) -> GapResponse:
+        """How the step's gap and its rate respond to the new tyre forces (``GapResponse``):
+        ``S`` the flexibility of the bridge modes and the vehicles at the contact points,
+        scaled by ``κ_s``/``κ_v``. With the static correction (``r_c``, the left-out modes'
+        flexibility between the contact points, else ``None``) those modes add their
+        quasi-static deflection ``−R_c P`` at the new time, and its backward difference to the
+        rate.
         """
         s = s_bridge + stepper.flex_vehicle if self.n_vehicle_dof else s_bridge
-        d_s, d_v = kappa_s * s, kappa_v * s
-        if r_c is None:
-            return d_s, d_v
-        r_c = rpad(r_c, s.ndim)
-        return d_s + r_c, d_v + r_c / stepper.dt
+        return GapResponse(s, kappa_s, kappa_v, stepper.dt, None if r_c is None else rpad(r_c, s.ndim))
 
     def residual_at_contacts(self, drive):
         """The left-out modes' flexibility between the step's contact points (n_axles, n_axles,
@@ -167,29 +160,29 @@ class CoupledSystem:
             return None
         return at_contacts(self.residual_flexibility, drive["element"], drive["shape"])
 
-    def solve_forces(self, d_s, d_v, gap0, rate0, guess):
-        """Tyre forces of the step; ``gap0``/``rate0`` are those with P = 0 added, ``d_s``/``d_v``
-        their response to the forces (``flexibilities``)."""
+    def solve_forces(self, response: GapResponse, gap0, rate0, guess):
+        """Tyre forces of the step; ``gap0``/``rate0`` are those with P = 0 added, ``response``
+        their response to the forces (``gap_response``)."""
         solved, forced = np.asarray(self.solved, int), np.asarray(self.forced, int)
         if not forced.size:
             # Every axle follows the contact law: no index gathers or scatters in the step.
             p, gap, _, res = solve_axle_forces(
-                self.law, gap0, rate0, d_s, d_v, self.tyre_stiffness, self.tyre_damping,
+                self.law, gap0, rate0, response, self.tyre_stiffness, self.tyre_damping,
                 self.static_compression, guess)
             return p, gap, res
         p = self.static_load
         pf = self.static_load[forced]
-        gap0 = gap0 - matvec(d_s[:, forced], pf)
-        rate0 = rate0 - matvec(d_v[:, forced], pf)
+        every = np.arange(gap0.shape[0])
+        ds, dv = response.take(every, forced).apply(pf)
+        gap0, rate0 = gap0 - ds, rate0 - dv
         if not solved.size:
             return p, gap0, jnp.zeros(gap0.shape[1:], gap0.dtype)
-        sub = np.ix_(solved, solved)
         ps, gs, _, res = solve_axle_forces(
-            self.law, gap0[solved], rate0[solved], d_s[sub], d_v[sub],
+            self.law, gap0[solved], rate0[solved], response.take(solved, solved),
             self.tyre_stiffness[solved], self.tyre_damping[solved], self.static_compression[solved], guess[solved],
         )
         p = p.at[solved].set(ps)
-        gap = (gap0 - matvec(d_s[:, solved], ps)).at[solved].set(gs)
+        gap = (gap0 - response.take(every, solved).apply(ps)[0]).at[solved].set(gs)
         return p, gap, res
 
 
