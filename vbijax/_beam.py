@@ -389,8 +389,6 @@ class Beam:
 
 
 _UNDAMAGED_CACHE: collections.OrderedDict = collections.OrderedDict()
-#: ``[(treedef, leaves, key)]`` of the last ``undamaged_eigen`` lookup.
-_LAST_UNDAMAGED: list = [None]
 _undamaged_program = jax.jit(lambda beam: beam._eigen(beam.flexural_rigidity))
 
 
@@ -411,13 +409,9 @@ def undamaged_eigen(beam: Beam) -> tuple[Float[Array, " n_free"], Float[Array, "
     leaves, treedef = jax.tree_util.tree_flatten(undamaged)
     if not v.is_concrete(leaves):
         return None
-    last = _LAST_UNDAMAGED[0]
-    # The same immutable leaves (JAX arrays, numbers) as the last call's: its entry, without
-    # reading them again.
-    if last is not None and last[0] == treedef and len(last[1]) == len(leaves) and all(
-            a is b and isinstance(a, (jax.Array, float, int)) for a, b in zip(leaves, last[1])) \
-            and last[2] in _UNDAMAGED_CACHE:
-        return _UNDAMAGED_CACHE[last[2]]
+    key = v.recall("undamaged_eigen", undamaged)  # the last beam's entry, its arrays not read again
+    if key in _UNDAMAGED_CACHE:
+        return _UNDAMAGED_CACHE[key]
     arrays = [np.asarray(leaf) for leaf in leaves]
     key = (treedef, tuple((a.dtype.str, a.shape, a.tobytes()) for a in arrays))
     if key not in _UNDAMAGED_CACHE:
@@ -427,7 +421,7 @@ def undamaged_eigen(beam: Beam) -> tuple[Float[Array, " n_free"], Float[Array, "
         while len(_UNDAMAGED_CACHE) > 8:
             _UNDAMAGED_CACHE.popitem(last=False)
     _UNDAMAGED_CACHE.move_to_end(key)
-    _LAST_UNDAMAGED[0] = (treedef, leaves, key)
+    v.remember("undamaged_eigen", undamaged, key)
     return _UNDAMAGED_CACHE[key]
 
 

@@ -727,14 +727,14 @@ def _check_dtype(dtype):
 
 
 def _check_beam(beam: Beam) -> None:
-    if v.checked_before("simulate.beam", beam):
-        return
+    if v.recall("simulate.beam", beam, False):
+        return  # the same beam passed these checks last time
     v.check_positive("beam.length", beam.length)
     v.check_positive("beam.flexural_rigidity", beam.flexural_rigidity)
     v.check_positive("beam.mass_per_length", beam.mass_per_length)
     v.check_shape("beam.stiffness_factors", beam.stiffness_factors, (beam.n_elements,))
     v.check_range("beam.stiffness_factors", beam.stiffness_factors, 0.0, 1.0, low_open=True)
-    v.passed("simulate.beam", beam)
+    v.remember("simulate.beam", beam)
 
 
 def check_road_covers(road: Profile, moving: Sequence[MovingVehicle], t_end: float) -> None:

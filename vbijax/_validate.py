@@ -128,7 +128,7 @@ def is_numeric(value) -> bool:
     return isinstance(value, (int, float, complex, np.number, np.ndarray, jax.Array, jax.core.Tracer))
 
 
-_CHECKED: dict = {}
+_REMEMBERED: dict = {}
 
 
 def _immutable_leaves(tree):
@@ -140,22 +140,24 @@ def _immutable_leaves(tree):
     return None
 
 
-def checked_before(tag: str, tree) -> bool:
-    """Whether ``tree`` is, leaf for leaf, the same immutable objects that ``passed(tag, ...)`` last
-    recorded: a repeated call may skip checks its inputs have passed (reading JAX arrays back
-    costs as much as a warm run's dispatch)."""
-    last, now = _CHECKED.get(tag), _immutable_leaves(tree)
-    return last is not None and now is not None and last[0] == now[0] and len(last[1]) == len(now[1]) and all(
-        a is b for a, b in zip(last[1], now[1]))
+def recall(tag: str, tree, default=None):
+    """What ``remember(tag, ...)`` last stored, if ``tree`` is leaf for leaf the same immutable
+    objects as then, else ``default``: a repeated call may skip the checks its inputs passed, or
+    find its cache entry, without reading JAX arrays back (which costs as much as a warm run's
+    dispatch)."""
+    last, now = _REMEMBERED.get(tag), _immutable_leaves(tree)
+    if last is None or now is None or last[0] != now[0] or len(last[1]) != len(now[1]):
+        return default
+    return last[2] if all(a is b for a, b in zip(last[1], now[1])) else default
 
 
-def passed(tag: str, tree) -> None:
-    """Record that ``tree`` has passed the checks of ``tag`` (``checked_before``)."""
+def remember(tag: str, tree, value=True) -> None:
+    """Store ``value`` for ``tree`` under ``tag`` (``recall``); a tree with mutable leaves clears it."""
     now = _immutable_leaves(tree)
     if now is None:
-        _CHECKED.pop(tag, None)
+        _REMEMBERED.pop(tag, None)
     else:
-        _CHECKED[tag] = now
+        _REMEMBERED[tag] = (*now, value)
 
 
 def validate_fields(obj, checks: dict) -> None:
