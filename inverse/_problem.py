@@ -75,13 +75,8 @@ class ModelSettings:
 
     def modes(self, beam: vb.Beam, dt: float) -> int | None:
         """The number of bridge modes for ``beam`` at the model step ``dt`` (s) (``None``: all),
-        checked against its free DOFs."""
-        n_free = int(beam.free_dofs.size)
-        if self.n_modes == "auto":
-            return vb.auto_n_modes(beam, dt)
-        if self.n_modes is not None and self.n_modes > n_free:
-            raise ValueError(f"model.n_modes: must be <= {n_free} (free DOFs of the beam), got {self.n_modes}")
-        return self.n_modes
+        checked against its free DOFs as ``vbijax.simulate`` checks it (``vbijax.resolve_n_modes``)."""
+        return vb.resolve_n_modes(self.n_modes, beam, dt, field="model.n_modes")
 
     def step(self, measurements, vehicles, length: float) -> float:
         """The model step (s): ``dt``, or the accuracy rule over these passes."""

@@ -10,7 +10,7 @@ from . import _xla_flags  # noqa: F401  first: adds XLA's options before anythin
 from ._beam import Beam, Support, zone_factors  # noqa: I001
 from ._contact import ContactLaw, LinearContact, SmoothContact
 from ._integrator import HHT, Integrator, Newmark
-from ._modal_basis import auto_n_modes
+from ._modal_basis import auto_n_modes, resolve_n_modes
 from ._road import ISO8608_GD, Profile, iso8608
 from ._simulate import Result, check_road_covers, simulate
 from ._validate import check_int, require_x64
@@ -26,7 +26,7 @@ __all__ = [
     "Profile", "iso8608", "Result", "simulate", "amplitude_spectrum", "spectral_peak", "HalfCar",
     "LinearVehicle", "MovingForce", "MovingVehicle", "QuarterCar", "SprungMass", "__version__",
     "check_road_covers", "step_count", "check_int", "require_x64", "Vehicle", "ContactLaw", "Integrator",
-    "auto_n_modes",
+    "auto_n_modes", "resolve_n_modes",
 ]
 
 # Scenario files, result files and figures (the user-facing side).

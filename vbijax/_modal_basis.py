@@ -49,7 +49,9 @@ def auto_n_modes(beam: Beam, dt: float) -> int:
 
 
 def resolve_n_modes(n_modes, beam: Beam, dt: float, field: str = "n_modes") -> int | None:
-    """``n_modes`` checked against ``beam`` and made an int, or ``None`` for all modes.
+    """``n_modes`` checked against ``beam`` and made an int, or ``None`` for all modes: what
+    ``simulate`` and ``sweep`` keep (public for packages built on vbijax; ``field`` names the
+    option in the messages).
 
     ``"auto"`` → ``auto_n_modes``; an int must lie in [1, free DOFs]. An
     int equal to the number of free DOFs is all modes (``None``).
