@@ -95,10 +95,6 @@ class SaveAt:
         pts = xp.atleast_1d(xp.asarray(self.bridge_points, dtype=float))
         return xp.concatenate([xp.atleast_1d(xp.asarray(length, dtype=float) / 2), pts])
 
-    def select(self, result) -> dict:
-        """``{channel: (n_t, …)}`` and ``"t"`` of a ``Result`` run at ``points``."""
-        return select_channels(result, self.channels, self.midspan_first)
-
 
 def _check_channels(channels) -> None:
     if isinstance(channels, str) or not all(isinstance(c, str) for c in channels):
