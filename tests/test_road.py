@@ -32,6 +32,26 @@ def test_iso8608_classes_scale_by_four_and_seed_value():
     np.testing.assert_allclose(seed.elevation, a.elevation * math.sqrt(2.0), rtol=1e-12)
 
 
+@pytest.mark.parametrize("kw", [
+    dict(length=36.0, start=-7.0),                                     # dn = 1/length: one DFT of n_x − 1
+    dict(length=36.0, gd=32e-6, dn=1.0 / 21.3),                        # the seed road: period 2130 < n_x
+    dict(length=10.0, dx=0.5),                                         # harmonics above Nyquist, folded
+])
+def test_iso8608_by_fft_is_the_harmonic_sum(kw, monkeypatch):
+    from vbijax import _road
+
+    dn, length, dx = kw.get("dn", 1.0 / kw["length"]), kw["length"], kw.get("dx", 0.01)
+    n_x = round(length / dx) + 1
+    assert _road._dft_period(dn, length / (n_x - 1), n_x, round(10.0 / dn)) is not None  # the FFT runs
+    assert _road._dft_period(0.0123, 0.01, 3601, 813) is None  # no integral period: the direct sum
+    key = jax.random.PRNGKey(3)
+    fast = np.asarray(vb.iso8608(key, "A", **kw).elevation)
+    monkeypatch.setattr(_road, "_dft_period", lambda *args: None)
+    direct = np.asarray(vb.iso8608(key, "A", **kw).elevation)
+    # The same sum, reordered: round-off of phases up to 2π·10 c/m·36 m ≈ 2e3 rad (~1e-13 rad), times √n_freq.
+    assert np.abs(fast - direct).max() < 1e-12 * np.sqrt(np.mean(direct ** 2))
+
+
 def test_profile_interpolation_and_slope():
     x = jnp.linspace(0.0, 10.0, 11)
     p = vb.Profile(x, 0.01 * x**2)

@@ -133,9 +133,36 @@ def iso8608(
     amp = jnp.sqrt(2.0 * gd0 * (n / n0) ** (-waviness) * step)
     theta = jax.random.uniform(key, (n_freq,), minval=0.0, maxval=2.0 * math.pi)
     s = jnp.linspace(0.0, float(length), n_x)
-    elevation = _harmonic_sum(s, n, amp, theta)
+    period = _dft_period(step, float(length) / (n_x - 1), n_x, n_freq)
+    elevation = (_harmonic_sum(s, n, amp, theta) if period is None
+                 else _harmonic_sum_fft(s, float(lo), amp, theta, period))
     profile = Profile(s + start, elevation)
     return profile if patch_length is None else profile.moving_average(patch_length)
+
+
+def _dft_period(dn: float, h: float, n_x: int, n_freq: int) -> int | None:
+    """The DFT size ``M`` with ``dn·h = 1/M`` (integral to 1e-9), where one FFT is cheaper than
+    the direct sum of ``n_freq`` harmonics at ``n_x`` stations; ``None`` where there is none."""
+    m = 1.0 / (dn * h)
+    period = round(m)
+    if period < 1 or abs(m - period) > 1e-9 * m:
+        return None
+    return period if period * max(math.log2(period), 1.0) < n_x * n_freq / 8 else None
+
+
+def _harmonic_sum_fft(s, lo: float, amp, theta, period: int):
+    """``Σ_i amp_i cos(2π (lo + i·dn) s_j + θ_i)`` on the uniform stations ``s_j = j·h`` by one inverse FFT.
+
+    With ``dn·h = 1/M``: ``Σ_i c_i e^{2πi (lo + i·dn) s_j} = e^{2πi lo s_j} Σ_i c_i e^{2πi·i·j/M}``
+    (``c_i = amp_i e^{iθ_i}``), an inverse DFT of size M of the c_i folded onto their bins i mod M
+    (the stations cannot tell those frequencies apart), periodic in j with period M. Exact to
+    round-off: the same sum as ``_harmonic_sum``, O(M log M) instead of O(n_x · n_freq).
+    """
+    c = amp * jnp.exp(1j * theta)
+    pad = (-c.shape[0]) % period
+    bins = jnp.pad(c, (0, pad)).reshape(-1, period).sum(axis=0)
+    series = period * jnp.fft.ifft(bins)
+    return jnp.real(jnp.exp(2j * math.pi * lo * s) * series[np.arange(s.shape[0]) % period])
 
 
 def _harmonic_sum(s, n, amp, theta, block=256):
