@@ -187,9 +187,9 @@ def test_sweep_runs_into_a_store_and_plots(tmp_path, capsys):
     # The damaged crossing is the plain simulation of that beam.
     s = plan.scenario
     ref = vb.simulate(s.beam.with_stiffness_factors(plan.factors[1]), s.vehicle, **s.simulate_kwargs())
-    n = out["n_samples"][1]
+    n = int(out["n_samples"][1])
     np.testing.assert_allclose(out["contact_force"][1, :n], ref.contact_force, rtol=1e-9)
-    labels = __import__("json").loads((store / "vbijax_sweep.json").read_text())["labels"]
+    labels = out.attrs["vbijax.sweep-labels"]["labels"]
     assert labels == {"location": [None, 12.5], "severity": [0.0, 0.3], "speed": [10.0, 10.0], "seed": [None, None]}
     fig = tmp_path / "sweep.png"
     rc, _, err = run_cli(["plot", store, "-o", fig, "--dpi", "40"], capsys)

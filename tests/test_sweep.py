@@ -49,7 +49,7 @@ def test_sweep_matches_simulate(setup):
 
         res = vb.simulate(beam.with_stiffness_factors(factors[i]), dataclasses.replace(veh, body_mass=masses[i]),
                           speed=speeds[i], dt=2e-3, road=ROAD.sample(keys[i]))
-        n = out["n_samples"][i]
+        n = int(out["n_samples"][i])
         assert n == res.t.size
         # Same arithmetic up to the run length and checkpoint blocks: round-off only.
         for got, ref in ((out["vehicle_acceleration"][i, :n], res.vehicle_acceleration),
@@ -104,20 +104,21 @@ _CRASH = textwrap.dedent("""
     jax.config.update("jax_enable_x64", True)
     import numpy as np
     import vbijax as vb
-    from vbijax import _sweep
+    from vbijax import _sweep_store
     sys.path.insert(0, {tests!r})
     from test_sweep import ROAD, SMALL, HC_VEHICLE
     d = np.load({inputs!r})
-    written = []
-    real = _sweep._atomic_savez
-    def savez(path, **arrays):
-        real(path, **arrays)
-        if path.name.startswith("chunk_"):
-            written.append(path)
-            if len(written) == 2:
-                (path.parent / ".chunk_000009.npz.tmp-1").write_bytes(b"half-written")
-                os.kill(os.getpid(), signal.SIGKILL)
-    _sweep._atomic_savez = savez
+    real = _sweep_store.chunk_writer
+    def chunk_writer(group):
+        write = real(group)
+        def killing(i, lo, arrays):
+            if i < 2:
+                return write(i, lo, arrays)
+            # Chunk 2: one channel's data on disk, its flag not set, then the kill.
+            group["vehicle_acceleration"][lo:lo + 2] = arrays["vehicle_acceleration"]
+            os.kill(os.getpid(), signal.SIGKILL)
+        return killing
+    _sweep_store.chunk_writer = chunk_writer
     vb.sweep(vb.Beam.uniform(**SMALL), vb.HalfCar(**HC_VEHICLE), d["factors"], speed=d["speeds"], dt=2e-3,
              road=ROAD, vehicle_params={{"body_mass": d["masses"]}}, chunk_size=2, store={store!r},
              saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")),
@@ -134,18 +135,26 @@ def test_store_resumes_after_sigkill_bit_identical(setup, tmp_path):
     script = _CRASH.format(tests=str(Path(__file__).parent), inputs=str(tmp_path / "in.npz"), store=str(store))
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
-    assert sorted(p.name for p in store.glob("chunk_*.npz")) == ["chunk_000000.npz", "chunk_000001.npz"]
-    with pytest.raises(ValueError, match="incomplete"):
+    import zarr
+
+    assert zarr.open_group(store, mode="r")["chunk_done"][...].tolist() == [True, True, False, False]
+    with pytest.raises(ValueError, match=r"incomplete \(2 of 4 chunks missing\)"):
         vb.load_sweep(store)
     resumed = vb.sweep(beam, veh, factors, **kw, store=store)
     fresh = vb.sweep(beam, veh, factors, **kw)
     for name in kw["saveat"].channels:
         assert np.array_equal(resumed[name], fresh[name], equal_nan=True), name
-    loaded = vb.load_sweep(store)
-    np.testing.assert_array_equal(loaded["stiffness_factors"], factors)
-    np.testing.assert_array_equal(loaded["speed"], speeds)
-    np.testing.assert_array_equal(loaded["vehicle_params.body_mass"], masses)
-    assert loaded["manifest"]["n_scenarios"] == 7
+    # The store is plain zarr: xarray reads it without vbijax, scenario parameters as coordinates.
+    import xarray as xr
+
+    plain = xr.open_zarr(store, consolidated=False, chunks=None)
+    np.testing.assert_array_equal(plain["stiffness_factors"], factors)
+    np.testing.assert_array_equal(plain["speed"], speeds)
+    np.testing.assert_array_equal(plain["vehicle_params.body_mass"], masses)
+    assert plain["vehicle_acceleration"].dims == ("scenario", "t", "dof")
+    assert list(plain["dof"].values) == list(veh.dof_names)
+    assert np.array_equal(plain["contact_force"].values, fresh["contact_force"].values, equal_nan=True)
+    assert resumed.attrs["vbijax"]["n_scenarios"] == 7
     # A store from different inputs is refused, never mixed.
     with pytest.raises(ValueError, match="store: .* holds a sweep of different inputs"):
         vb.sweep(beam, veh, factors * 0.99, **kw, store=store)
@@ -160,11 +169,16 @@ def test_store_resumes_after_sigkill_bit_identical(setup, tmp_path):
         with pytest.raises(ValueError, match=r"store: .* is being written by another sweep \(pid 1 on elsewhere"):
             vb.sweep(beam, veh, factors, **kw, store=store)
     # A store of another format version is refused by name, by the reader and the writer.
-    manifest = json.loads((store / "manifest.json").read_text())
-    (store / "manifest.json").write_text(json.dumps({**manifest, "format": "vbijax-sweep/0"}))
-    for call in (lambda: vb.load_sweep(store), lambda: vb.sweep(beam, veh, factors, **kw, store=store)):
-        with pytest.raises(ValueError, match="store: .* is in format 'vbijax-sweep/0'; this vbijax reads and writes"):
-            call()
+    meta = json.loads((store / "zarr.json").read_text())
+    meta["attributes"]["vbijax"]["format"] = "vbijax-sweep/0"
+    (store / "zarr.json").write_text(json.dumps(meta))
+    old = tmp_path / "old"  # the NumPy-files store of format 1
+    old.mkdir()
+    (old / "manifest.json").write_text(json.dumps({"format": "vbijax-sweep/1"}))
+    for path, version in ((store, 0), (old, 1)):
+        for call in (lambda: vb.load_sweep(path), lambda: vb.sweep(beam, veh, factors, **kw, store=path)):
+            with pytest.raises(ValueError, match=f"store: .* is in format 'vbijax-sweep/{version}'; this vbijax reads"):
+                call()
 
 
 _TWO_DEVICES = textwrap.dedent("""

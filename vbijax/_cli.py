@@ -15,7 +15,8 @@ from pathlib import Path
 
 _EPILOG_SCENARIO = "Scenario keys, units and defaults: docs/scenario-files.md; examples: examples/*.toml."
 #: What ``vbijax sweep`` adds to the store: the crossings' labels (read back by ``vbijax plot STORE/``).
-_SWEEP_JSON = "vbijax_sweep.json"
+#: The store attribute that holds the sweep's labels (location, severity, speed, seed per crossing).
+_SWEEP_LABELS = "vbijax.sweep-labels"
 
 
 _OUT_OF_MEMORY = ("out of memory; increase dt, shorten the run, use fewer elements or n_modes (a sweep: a "
@@ -117,8 +118,8 @@ def _sweep_parser(sub) -> None:
         "sweep", help="run a damage sweep file (TOML) into a resumable store (directory)",
         description="Run the crossings of SWEEP (a scenario file with a [sweep] table: damage zone locations in m "
                     "x severities as EI loss, speeds in m/s, road seeds) with vbijax.sweep into the store STORE "
-                    "(a directory; an interrupted sweep resumes where it stopped). Writes STORE/" + _SWEEP_JSON +
-                    " with each crossing's location, severity, speed and seed.",
+                    "(a zarr directory; an interrupted sweep resumes where it stopped), with each crossing's "
+                    "location, severity, speed and seed in its attribute " + repr(_SWEEP_LABELS) + ".",
         epilog=_EPILOG_SCENARIO)
     swe.add_argument("sweep", type=Path, metavar="SWEEP.toml", help="sweep file (TOML)")
     swe.add_argument("-o", "--output", type=Path, metavar="STORE/",
@@ -286,7 +287,7 @@ def _sweep(args) -> None:
 
     import numpy as np
 
-    from ._io import _atomic_write, _versions
+    from ._io import _versions
     from ._sweep_plan import load_sweep_plan
 
     plan = load_sweep_plan(args.sweep)
@@ -305,18 +306,21 @@ def _sweep(args) -> None:
         raise _UserError(f"-o/--output: {store} exists and is not a directory")
     _progress(args, f"sweep of {plan.n_scenarios} crossings, {plan.n_steps} steps each, chunks of "
                     f"{plan.chunk_size} ...")
-    start = time.perf_counter()
-    out = plan.run(store=store, progress=not args.quiet)
     info = {"format": "vbijax.sweep-labels", "format_version": 1, "versions": _versions(),
             "sweep_source": str(args.sweep), "scenario": plan.scenario.config, "sweep": plan.config,
             "labels": plan.labels, "bridge_f1": plan.bridge_f1}
-    text = json.dumps(info, allow_nan=False, indent=1)
-    _atomic_write(store / _SWEEP_JSON, lambda fh: fh.write(text.encode("utf-8")))
+    json.dumps(info, allow_nan=False)  # the labels are stored as JSON: refuse what JSON cannot hold, before running
+    start = time.perf_counter()
+    out = plan.run(store=store, progress=not args.quiet, attrs={_SWEEP_LABELS: info})
     print(f"{plan.n_scenarios} crossings in {time.perf_counter() - start:.1f} s; channels: "
           + ", ".join(f"{k} {tuple(out[k].shape)}" for k in plan.outputs))
+    counts = np.asarray(out["n_samples"])
     for k in plan.outputs:
         # Samples after a crossing's own end are NaN by design; a NaN before it means a diverged run.
-        bad = [i for i in range(plan.n_scenarios) if not np.all(np.isfinite(out[k][i, : out["n_samples"][i]]))]
+        bad = []
+        for lo in range(0, plan.n_scenarios, plan.chunk_size):  # a chunk at a time: the store is read lazily
+            block = np.asarray(out[k][lo:lo + plan.chunk_size])
+            bad += [lo + j for j in range(block.shape[0]) if not np.all(np.isfinite(block[j, : counts[lo + j]]))]
         if bad:
             raise _UserError(f"the sweep diverged in {len(bad)} crossings (first: {bad[0]}) of channel {k}; "
                              f"reduce dt (the store {store} holds them)")
@@ -394,21 +398,18 @@ def _run_identify(inverse, args, healthy, scenario, measurement, options):
 
 
 def _load_sweep_store(path: Path):
-    import json
-
     from ._sweep import load_sweep
 
-    labels_path = path / _SWEEP_JSON
-    if not labels_path.is_file():
-        raise _UserError(f"{path}: not a store written by 'vbijax sweep' (no {_SWEEP_JSON})")
     try:
-        info = json.loads(labels_path.read_text(encoding="utf-8"))
-        labels = info["labels"]
-    except (ValueError, KeyError, TypeError) as exc:
-        raise _UserError(f"{labels_path}: unreadable sweep labels ({exc})") from None
+        sweep = load_sweep(path)
+    except ValueError as exc:
+        raise _UserError(str(exc)) from None
+    info = sweep.attrs.get(_SWEEP_LABELS)
+    if not isinstance(info, dict) or not isinstance(info.get("labels"), dict):
+        raise _UserError(f"{path}: not a store written by 'vbijax sweep' (no {_SWEEP_LABELS!r} attribute)")
     f1 = info.get("bridge_f1")
     band = (0.7 * f1, 1.3 * f1) if isinstance(f1, (int, float)) and f1 > 0 else None
-    return load_sweep(path), labels, band
+    return sweep, info["labels"], band
 
 
 def _plot(args) -> None:

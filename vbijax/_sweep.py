@@ -9,24 +9,21 @@ the same program a user's own ``jax.jit(jax.vmap(vb.simulate))`` runs (its
 batching rule, ``vbijax._batching``). The chunk's batch axis is sharded over
 the local devices; chunks run one after the other (one chunk's program
 already keeps the cores busy, see ``_drive_chunks``). With ``store=PATH``
-each finished chunk is written atomically (temporary file + rename) beside a
-manifest of the inputs, so an interrupted sweep resumes where it stopped and
-ends bit-identical to an uninterrupted one; while it writes, each process holds
-a lock on the store (``_writer_lock``), so a second sweep on it is refused. In
+the result is a zarr store (``vbijax._sweep_store``): each finished chunk is
+written, then flagged done, beside a manifest of the inputs, so an
+interrupted sweep resumes where it stopped and ends bit-identical to an
+uninterrupted one; while it writes, each process holds a lock on the store
+(``_sweep_store.writer_lock``), so a second sweep on it is refused. In
 a multi-process job (``jax.distributed.initialize()``) process ``p`` of ``P``
 runs chunks ``p, p + P, …`` into the shared store.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import fcntl
 import hashlib
 import json
 import mmap
-import os
-import socket
 from functools import partial
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -42,14 +39,13 @@ from . import _validate as v
 from ._beam import Beam
 from ._contact import ContactLaw, LinearContact
 from ._integrator import HHT, Integrator
-from ._io import _atomic_write
 from ._road import Profile, RandomRoad
 from ._vehicle import Vehicle
 from ._modal_basis import resolve_n_modes
+from . import _sweep_store as store_format
 from ._saveat import CHANNELS, SaveAt
 from ._simulate import _check_beam, _check_dtype, _check_points, check_saveat, check_static_correction, simulate
 
-FORMAT = "vbijax-sweep/1"
 #: What a sweep keeps by default: the vehicle's and the midspan's accelerations.
 DEFAULT_SAVEAT = SaveAt(channels=("vehicle_acceleration", "midspan_acceleration"))
 
@@ -143,79 +139,6 @@ def _leaf_bytes(tree) -> dict:
     return out, str(treedef)
 
 
-def _atomic_savez(path: Path, **arrays) -> None:
-    _atomic_write(path, lambda fh: np.savez(fh, **arrays))
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    _atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
-
-
-def _chunk_path(store: Path, i: int) -> Path:
-    return store / f"chunk_{i:06d}.npz"
-
-
-def _open_store(store, manifest: dict, inputs: dict) -> Path:
-    store = Path(store)
-    if store.exists() and not store.is_dir():
-        raise ValueError(f"store: {store} exists and is a file; give a directory path")
-    mpath = store / "manifest.json"
-    if mpath.exists():
-        try:
-            old = json.loads(mpath.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"store: cannot read {mpath}: {exc}") from None
-        _check_format(store, old)
-        if old.get("inputs_hash") != manifest["inputs_hash"]:
-            raise ValueError(
-                f"store: {store} holds a sweep of different inputs (manifest hash {old.get('inputs_hash', '?')[:12]}…,"
-                f" this sweep {manifest['inputs_hash'][:12]}…); use another path or delete the store")
-        return store
-    if store.exists() and any(store.iterdir()):
-        raise ValueError(f"store: {store} is a non-empty directory without a vbijax manifest")
-    store.mkdir(parents=True, exist_ok=True)
-    _atomic_savez(store / "inputs.npz", **inputs)
-    _atomic_write_text(mpath, json.dumps(manifest, indent=1, sort_keys=True))
-    return store
-
-
-def _check_format(store: Path, manifest: dict) -> None:
-    """Refuse a store whose manifest names another store format than this vbijax's ``FORMAT``."""
-    if manifest.get("format") != FORMAT:
-        raise ValueError(f"store: {store} is in format {manifest.get('format')!r}; this vbijax reads and writes "
-                         f"{FORMAT!r}: open it with the vbijax version that wrote it, or use another path")
-
-
-@contextlib.contextmanager
-def _writer_lock(store: Path | None):
-    """Hold this process's writer lock on ``store`` (the file ``<store>.writer.<process index>.lock``
-    beside it, so that it is taken before the store is created) while the block runs; refuse a
-    store another sweep is writing. An advisory ``flock``: the system drops it when its holder
-    ends, however it ends (a SIGKILLed sweep leaves no stale lock to resume past)."""
-    if store is None:
-        yield
-        return
-    store = store.resolve()  # a real name and parent, also for "." or "store/"
-    store.parent.mkdir(parents=True, exist_ok=True)
-    path = store.parent / f"{store.name}.writer.{jax.process_index()}.lock"
-    fh = open(path, "a+", encoding="utf-8")
-    try:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.seek(0)
-            holder = fh.read().strip() or "another process"
-            raise ValueError(f"store: {store} is being written by another sweep ({holder}; lock {path.name}); "
-                             "wait for it to finish, or use another path") from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"pid {os.getpid()} on {socket.gethostname()}")
-        fh.flush()
-        yield
-    finally:
-        fh.close()
-
-
 def _check_saveat(saveat, beam: Beam):
     """The sweep's ``SaveAt`` (it must name channels) and its bridge points (m), checked as ``simulate``
     checks them."""
@@ -279,7 +202,7 @@ def _manifest(config, program: Program, road, points, chunk: int, n_steps: int, 
     """The store's manifest: what the sweep computes, and a hash of every input."""
     leaf_arrays, treedef = _leaf_bytes(config)
     static = {
-        "format": FORMAT, "treedef": treedef, "road": repr(road) if isinstance(road, RandomRoad) else None,
+        "format": store_format.FORMAT, "treedef": treedef, "road": repr(road) if isinstance(road, RandomRoad) else None,
         "integrator": repr(program.integrator), "dt": program.dt, "gravity": program.gravity,
         "n_modes": program.n_modes, "dtype": program.dtype or "float64", "outputs": program.outputs,
         "bridge_points": points.tolist(), "approach_length": program.approach_length, "chunk_size": chunk,
@@ -291,21 +214,40 @@ def _manifest(config, program: Program, road, points, chunk: int, n_steps: int, 
             "n_chunks": n_chunks, "channels": {o: CHANNELS[o] for o in program.outputs}}
 
 
-def _open_shared_store(store, manifest, inputs):
-    """Open (process 0 creates) the store in every process of a job; ``None`` without a store."""
+def _open_shared_store(store, manifest, layout: dict, compression, attrs):
+    """Open (process 0 creates) the store's zarr group in every process of a job; ``None`` without a store.
+
+    ``layout``: the ``inputs``, ``coords`` and ``channels`` (one chunk's
+    output shapes) of ``store_format.open_for_writing``.
+    """
     n_proc, proc = jax.process_count(), jax.process_index()
     if n_proc > 1 and store is None:
         raise ValueError("store: a multi-process sweep needs a store shared by all processes")
-    path = None
+    group = None
+    args = (manifest, layout["inputs"], layout["coords"], layout["channels"], manifest["chunk_size"], compression,
+            attrs)
     if store is not None and proc == 0:
-        path = _open_store(store, manifest, inputs)
+        group = store_format.open_for_writing(store, *args)
     if n_proc > 1:
         # The others open the store once process 0 has created it (opened at the same time, one
-        # process would find the other's half-written directory and refuse it).
+        # process would find the other's half-written group and refuse it).
         multihost_utils.sync_global_devices("vbijax.sweep.store")
         if proc != 0:
-            path = _open_store(store, manifest, inputs)
-    return path
+            group = store_format.open_for_writing(store, *args)
+    return group
+
+
+def _coords(vehicle, points, n: int, n_steps: int, dt: float, channels: dict) -> dict:
+    """The index coordinates of a sweep's channels: ``scenario`` (0 … n − 1), ``t`` (s), ``dof`` names,
+    ``point`` (m)."""
+    coords = {"scenario": np.arange(n), "t": dt * np.arange(n_steps + 1)}
+    widths = {store_format.trailing_dim(k): s.shape[-1] for k, s in channels.items() if len(s.shape) == 3}
+    names = tuple(getattr(vehicle, "dof_names", ()))
+    if "dof" in widths and len(names) == widths["dof"]:
+        coords["dof"] = np.array(names)
+    if "point" in widths:
+        coords["point"] = np.asarray(points, float)
+    return coords
 
 
 def sweep(
@@ -331,8 +273,10 @@ def sweep(
     devices=None,
     checkpoint_every: int | None = 0,
     static_correction: bool = True,
-) -> dict:
-    """Run a batch of crossings; returns ``{channel: (n_scenarios, n_t, …)}`` plus ``t`` and ``n_samples``.
+    compression: str | None = None,
+    attrs: dict | None = None,
+):
+    """Run a batch of crossings; returns an ``xarray.Dataset`` of the channels (scenario, t, …).
 
     Scenario parameters (leading axis ``n_scenarios``): ``stiffness_factors``
     (n_scenarios, n_elements) in (0, 1]; ``speed`` m/s, scalar or
@@ -352,7 +296,12 @@ def sweep(
     those of ``simulate`` (to round-off); a chunk is padded up to a multiple
     of the device count and the padding dropped. ``checkpoint_every`` as in
     ``vbijax.simulate``, default 0 (a sweep is forward-only). ``store``:
-    directory for a resumable run (see module docs). ``n_modes`` and
+    directory of a resumable zarr store (see module docs and
+    ``vbijax._sweep_store``); the result is then its lazy view
+    (``load_sweep``), else the same Dataset in memory. ``compression``:
+    ``None`` (default), ``"zstd"`` or ``"blosc"`` (zstd after a byte
+    shuffle), both at level 1, for the store's channels; ``attrs``: JSON
+    attributes stored with the store (``Dataset.attrs``). ``n_modes`` and
     ``static_correction`` as in ``vbijax.simulate``.
     """
     v.require_x64("sweep")
@@ -388,58 +337,67 @@ def sweep(
     inputs = {"stiffness_factors": factors, "speed": speeds, "road_keys": keys, "n_samples": n_samples,
               **{f"vehicle_params.{k}": a for k, a in vparams.items()}}
     manifest = _manifest((beam, vehicle, profile, contact), program, road, points, chunk, n_steps, vparams, inputs, n)
+    shared = (beam, None if program.vehicle is not None else vehicle, profile, contact, jnp.asarray(points))
+
+    def run(i):
+        idx = np.minimum(np.arange(i * chunk, (i + 1) * chunk), n - 1)  # pad with the last scenario
+        args = (factors[idx], speeds[idx] if program.mapped_speed else speeds[0],
+                {k: a[idx] for k, a in vparams.items()}, keys[idx] if program.mapped_road else keys[0])
+        args = jax.device_put(args, sharding if len(devs) > 1 else None)
+        return crossings(*shared, *args, program=program)
+
+    sharding = jax.sharding.NamedSharding(jax.sharding.Mesh(np.array(devs), ("batch",)),
+                                          jax.sharding.PartitionSpec("batch"))
+    channels = jax.eval_shape(lambda: run(0))  # the chunk's output shapes, for the store's arrays (a trace, reused)
+    coords = _coords(vehicle, points, n, n_steps, float(dt), channels)
+    if compression is not None and compression not in store_format.COMPRESSIONS:
+        raise ValueError(f"compression: must be None or one of {store_format.COMPRESSIONS}, got {compression!r}")
+    if store is None and (compression is not None or attrs):
+        raise ValueError("compression, attrs: apply to a store; give store=PATH")
     # The lock first: two sweeps never create or fill one store at the same time.
-    with _writer_lock(None if store is None else Path(store)):
-        store_path = _open_shared_store(store, manifest, inputs)
-
-        sharding = jax.sharding.NamedSharding(jax.sharding.Mesh(np.array(devs), ("batch",)),
-                                              jax.sharding.PartitionSpec("batch"))
-        shared = (beam, None if program.vehicle is not None else vehicle, profile, contact, jnp.asarray(points))
-
-        def run(i):
-            idx = np.minimum(np.arange(i * chunk, (i + 1) * chunk), n - 1)  # pad with the last scenario
-            args = (factors[idx], speeds[idx] if program.mapped_speed else speeds[0],
-                    {k: a[idx] for k, a in vparams.items()}, keys[idx] if program.mapped_road else keys[0])
-            args = jax.device_put(args, sharding if len(devs) > 1 else None)
-            return crossings(*shared, *args, program=program)
-
-        results = _drive_chunks(run, manifest["n_chunks"], n, chunk, n_samples, store_path, progress)
+    with store_format.writer_lock(None if store is None else Path(store), jax.process_index()):
+        layout = {"inputs": inputs, "coords": coords, "channels": channels}
+        group = _open_shared_store(store, manifest, layout, compression, attrs)
+        results = _drive_chunks(run, manifest["n_chunks"], n, chunk, n_samples, group, progress)
     if jax.process_count() > 1:
         multihost_utils.sync_global_devices("vbijax.sweep")
-    if store_path is not None:
-        return load_sweep(store_path)
-    return {**{k: results[k] for k in saveat.channels}, "t": float(dt) * np.arange(n_steps + 1), "n_samples": n_samples}
+    if group is not None:
+        return load_sweep(store)
+    return store_format.dataset(results, inputs, coords, manifest)
 
 
-def _drive_chunks(run, n_chunks: int, n: int, chunk: int, n_samples, store_path, progress: bool):
+def _drive_chunks(run, n_chunks: int, n: int, chunk: int, n_samples, group, progress: bool):
     """Run this process's chunks not yet in the store, in order; their outputs in memory or the store.
 
     A writer thread copies each finished chunk out (and writes it to the
-    store) while this thread computes the next one: the host's copying and
-    writing overlap the computation, never two computations each other. Returns
-    ``{channel: (n, n_t, …)}`` without a store (else empty: the chunks are in
-    the store). Chunks run one at a time: a chunk's program already keeps the
-    cores busy, two programs from two threads measured no faster, and two
-    programs may not overlap safely (jaxlib's batched LAPACK solves of the
-    modal set-up can wait on each other forever; CHANGELOG).
+    store's zarr ``group``) while this thread computes the next one: the
+    host's copying and writing overlap the computation, never two
+    computations each other. Returns ``{channel: (n, n_t, …)}`` without a
+    store (else empty: the chunks are in the store). Chunks run one at a
+    time: a chunk's program already keeps the cores busy, two programs from
+    two threads measured no faster, and two programs may not overlap safely
+    (jaxlib's batched LAPACK solves of the modal set-up can wait on each
+    other forever; CHANGELOG).
     """
     n_proc, proc = jax.process_count(), jax.process_index()
     mine = [i for i in range(n_chunks) if i % n_proc == proc]
-    todo = [i for i in mine if store_path is None or not _chunk_path(store_path, i).exists()]
+    finished = store_format.done(group) if group is not None else np.zeros(n_chunks, bool)
+    todo = [i for i in mine if not finished[i]]
     results, scratch = {}, {}
+    write = store_format.chunk_writer(group) if group is not None else None
 
     def finish(i, out):
         out = jax.device_get(out)
         lo, hi = i * chunk, min((i + 1) * chunk, n)
-        if store_path is not None:  # one scratch buffer per channel, reused by every chunk
-            dest = {k: scratch.setdefault(k, _buffer(a.shape))[: hi - lo] for k, a in out.items()}
+        if write is not None:  # one scratch buffer per channel, reused by every chunk
+            dest = {k: scratch.setdefault(k, _buffer(a.shape, a.dtype))[: hi - lo] for k, a in out.items()}
         else:
-            dest = {k: results.setdefault(k, _buffer((n,) + a.shape[1:]))[lo:hi] for k, a in out.items()}
+            dest = {k: results.setdefault(k, _buffer((n,) + a.shape[1:], a.dtype))[lo:hi] for k, a in out.items()}
         for k, a in out.items():
             dest[k][...] = a[: hi - lo]
             _mask_after_end(dest[k], n_samples[lo:hi])
-        if store_path is not None:
-            _atomic_savez(_chunk_path(store_path, i), **dest)
+        if write is not None:
+            write(i, lo, dest)
 
     from tqdm.auto import tqdm
 
@@ -478,29 +436,15 @@ def _buffer(shape, dtype=np.float64):
     return np.frombuffer(mmap.mmap(-1, size), dtype=dtype, count=count).reshape(shape)
 
 
-def load_sweep(path) -> dict:
-    """Read a finished sweep store: the output channels (n_scenarios, n_t, …),
-    ``t``, ``n_samples``, the scenario parameters (``stiffness_factors``,
-    ``speed``, ``road_keys``, ``vehicle_params.*``) and the ``manifest``."""
-    store = Path(path)
-    mpath = store / "manifest.json"
-    if not mpath.is_file():
-        raise ValueError(f"store: no sweep manifest at {mpath}")
-    manifest = json.loads(mpath.read_text(encoding="utf-8"))
-    _check_format(store, manifest)
-    missing = [i for i in range(manifest["n_chunks"]) if not _chunk_path(store, i).exists()]
-    if missing:
-        raise ValueError(f"store: {store} is incomplete ({len(missing)} of {manifest['n_chunks']} chunks missing); "
-                         "rerun the same sweep to finish it")
-    with np.load(store / "inputs.npz", allow_pickle=False) as f:
-        inputs = {k: f[k] for k in f.files}
-    out, lo = {}, 0
-    for i in range(manifest["n_chunks"]):
-        with np.load(_chunk_path(store, i), allow_pickle=False) as f:
-            for k in manifest["outputs"]:
-                a = f[k]
-                dest = out.setdefault(k, _buffer((manifest["n_scenarios"],) + a.shape[1:], a.dtype))
-                dest[lo:lo + a.shape[0]] = a
-        lo += a.shape[0]
-    t = manifest["dt"] * np.arange(manifest["n_steps"] + 1)
-    return {**out, "t": t, **inputs, "manifest": manifest}
+def load_sweep(path):
+    """A finished sweep store as a lazy ``xarray.Dataset`` (``vbijax._sweep_store`` gives the layout).
+
+    Data variables: the output channels (scenario, t, …); coordinates: the
+    scenario parameters (``stiffness_factors``, ``speed``, ``n_samples``,
+    ``road_keys``, ``vehicle_params.*``), ``t`` (s), ``dof`` and ``point``;
+    ``attrs["vbijax"]``: the manifest. Nothing but the index coordinates is
+    read on opening: indexing one scenario reads one inner chunk of each
+    channel (≤ 1 MiB). ``xarray.open_zarr(path)`` reads the same store
+    without vbijax. Refuses an incomplete store and one of another format.
+    """
+    return store_format.load(Path(path))

@@ -78,12 +78,12 @@ class SweepPlan:
             kw["dtype"] = "float32"
         return kw
 
-    def run(self, store=None, progress: bool = True) -> dict:
-        """Run the sweep (resumable in ``store``): ``vbijax.sweep``'s dict of channels."""
+    def run(self, store=None, progress: bool = True, attrs: dict | None = None):
+        """Run the sweep (resumable in ``store``, with ``attrs`` stored beside): ``vbijax.sweep``'s Dataset."""
         from ._sweep import sweep
 
         return sweep(self.scenario.beam, self.scenario.vehicle, self.factors, store=store, progress=progress,
-                     **self.sweep_kwargs())
+                     attrs=attrs, **self.sweep_kwargs())
 
     def describe(self) -> str:
         """A few lines on what will run (for ``vbijax sweep --check``)."""
