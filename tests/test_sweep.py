@@ -197,6 +197,10 @@ _TWO_DEVICES = textwrap.dedent("""
                    saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration", "contact_force")),
                    progress=False)
     np.savez({result!r}, **{{k: out[k] for k in ("vehicle_acceleration", "midspan_acceleration", "contact_force")}})
+    # One speed for all: the chunk's shared speed is put on both devices whole, not split.
+    shared = vb.sweep(vb.Beam.uniform(**SMALL), vb.HalfCar(**HC_VEHICLE), d["factors"][:4], speed=9.0, dt=2e-3,
+                      road=ROAD.sample(jax.random.PRNGKey(3)), chunk_size=3, progress=False)
+    np.save({shared!r}, shared["vehicle_acceleration"].values)
 """)
 
 
@@ -205,7 +209,7 @@ def test_two_devices_identical_to_one(setup, tmp_path):
     beam, veh, factors, speeds, masses = setup
     np.savez(tmp_path / "in.npz", factors=factors, speeds=speeds, masses=masses)
     script = _TWO_DEVICES.format(tests=str(Path(__file__).parent), inputs=str(tmp_path / "in.npz"),
-                                 result=str(tmp_path / "two.npz"))
+                                 result=str(tmp_path / "two.npz"), shared=str(tmp_path / "shared.npy"))
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     one = vb.sweep(beam, veh, factors, **_kw(setup))
@@ -216,6 +220,9 @@ def test_two_devices_identical_to_one(setup, tmp_path):
             ref = one[name]
             np.testing.assert_allclose(two[name], ref, rtol=0, atol=1e-10 * np.nanmax(np.abs(ref)), equal_nan=True)
             assert np.array_equal(np.isnan(two[name]), np.isnan(ref))
+    ref = vb.sweep(beam, veh, factors[:4], speed=9.0, dt=2e-3, road=ROAD.sample(jax.random.PRNGKey(3)), chunk_size=3,
+                   progress=False)["vehicle_acceleration"].values
+    np.testing.assert_allclose(np.load(tmp_path / "shared.npy"), ref, rtol=0, atol=1e-10 * np.abs(ref).max())
 
 
 _PROCESS = textwrap.dedent("""

@@ -343,11 +343,14 @@ def sweep(
         idx = np.minimum(np.arange(i * chunk, (i + 1) * chunk), n - 1)  # pad with the last scenario
         args = (factors[idx], speeds[idx] if program.mapped_speed else speeds[0],
                 {k: a[idx] for k, a in vparams.items()}, keys[idx] if program.mapped_road else keys[0])
-        args = jax.device_put(args, sharding if len(devs) > 1 else None)
+        if len(devs) > 1:  # the scenario axis split over the devices; a chunk's shared speed or key on each
+            args = jax.device_put(args, (batch, batch if program.mapped_speed else whole, {k: batch for k in vparams},
+                                         batch if program.mapped_road else whole))
         return crossings(*shared, *args, program=program)
 
-    sharding = jax.sharding.NamedSharding(jax.sharding.Mesh(np.array(devs), ("batch",)),
-                                          jax.sharding.PartitionSpec("batch"))
+    mesh = jax.sharding.Mesh(np.array(devs), ("batch",))
+    batch = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+    whole = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
     channels = jax.eval_shape(lambda: run(0))  # the chunk's output shapes, for the store's arrays (a trace, reused)
     coords = _coords(vehicle, points, n, n_steps, float(dt), channels)
     if compression is not None and compression not in store_format.COMPRESSIONS:
