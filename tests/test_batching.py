@@ -50,6 +50,39 @@ def test_vmap_in_groups_with_padding_equals_loop(case, monkeypatch):
         _close(batched[i], alone[i])
 
 
+def test_groups_on_cpu_one_group_on_an_accelerator(case, monkeypatch):
+    """The batched layout by backend: on CPU a vmap of 40 runs as a map over 3 groups (of 14, the last
+    padded); on an accelerator as one."""
+    from vbijax import _simulate
+
+    beam, veh, _ = case
+    factors = jnp.ones((40, 12))
+
+    def scan_lengths():
+        jax.clear_caches()  # the group size is read when simulate is traced
+        jaxpr = jax.make_jaxpr(jax.vmap(lambda f: _acc(beam, veh, f)))(factors)
+        return {eqn.params["length"] for eqn in _equations(jaxpr.jaxpr) if eqn.primitive.name == "scan"}
+
+    rule = _simulate.vmap_group
+    monkeypatch.setattr(_simulate, "vmap_group", lambda: rule("cpu"))
+    assert 3 in scan_lengths()
+    for backend in ("gpu", "tpu"):
+        monkeypatch.setattr(_simulate, "vmap_group", lambda b=backend: rule(b))
+        assert 3 not in scan_lengths(), backend
+    jax.clear_caches()
+
+
+def _equations(jaxpr):
+    """Every equation of ``jaxpr`` and of the jaxprs nested in its equations' parameters."""
+    for eqn in jaxpr.eqns:
+        yield eqn
+        for param in eqn.params.values():
+            for sub in (param if isinstance(param, (tuple, list)) else (param,)):
+                inner = getattr(sub, "jaxpr", None)
+                if inner is not None:
+                    yield from _equations(getattr(inner, "jaxpr", inner))
+
+
 @pytest.mark.slow
 def test_loop_runs_with_the_scenarios_last(case):
     """The compiled time loop of a vmap carries its state as (…, n_scenarios): the batching rule is used."""

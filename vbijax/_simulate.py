@@ -444,10 +444,18 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
 TRAILING_MAX_MODES = 32
 
 
-#: Scenarios per group of a ``vmap`` of ``simulate`` (see ``vbijax._batching.vmap_in_chunks``):
+#: Scenarios per group of a ``vmap`` of ``simulate`` on CPU (see ``vbijax._batching.vmap_in_chunks``):
 #: small enough that a group's set-up and time loop work in cache; 16 measured fastest of 16 to
 #: 1024 with 12 modes and with all modes of the verification half car (CHANGELOG).
 VMAP_GROUP = 16
+
+
+def vmap_group(backend: str | None = None) -> int:
+    """Scenarios per group of a ``vmap`` of ``simulate`` on ``backend`` (default: JAX's default
+    backend): ``VMAP_GROUP`` on CPU; on an accelerator the whole batch, one group, since its
+    thousands of threads need every scenario at once and groups run one after the other (not yet
+    measured on a GPU: ``benchmarks/gpu.py`` times both layouts)."""
+    return VMAP_GROUP if (jax.default_backend() if backend is None else backend) == "cpu" else 2**31 - 1
 
 
 #: Reverse-mode memory (bytes) up to which the default keeps every step's carry.
@@ -555,7 +563,7 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=No
         return result if channels is None else select_channels(result, channels, midspan_first)
 
     # Under vmap, groups of scenarios one after the other: a group's set-up and loop stay in cache.
-    return vmap_in_chunks(core, VMAP_GROUP)(beam, moving, road, contact, dt, gravity, undamaged, points)
+    return vmap_in_chunks(core, vmap_group())(beam, moving, road, contact, dt, gravity, undamaged, points)
 
 
 def simulate(
@@ -624,7 +632,7 @@ def simulate(
     At t = 0 the vehicles are at rest in static equilibrium on the road, the
     bridge undeformed. Works under ``jit``, ``vmap`` and ``grad``; computes in
     float64 (enable JAX's x64 mode). Under ``vmap`` the scenarios run in
-    groups of ``VMAP_GROUP``, with up to ``TRAILING_MAX_MODES`` modes
+    groups of ``VMAP_GROUP`` on CPU (on an accelerator, in one group), with up to ``TRAILING_MAX_MODES`` modes
     stepped with the scenario axis last (``vbijax._batching``); values and
     derivatives are those of the plain ``vmap``.
     """
