@@ -10,7 +10,7 @@ import pytest
 
 import vbijax as vb
 
-# 10⁵ short crossings of a 4-element beam (201 samples): 161 MB of midspan accelerations in the store.
+# 10⁵ short crossings of a 4-element beam (101 samples): 81 MB of midspan accelerations in the store.
 _SCALE = textwrap.dedent("""
     import json, os, resource, sys
     import jax
@@ -22,7 +22,7 @@ _SCALE = textwrap.dedent("""
     car = vb.QuarterCar(body_mass=4000.0, axle_mass=400.0, suspension_stiffness=4e5, tyre_stiffness=2e6,
                         suspension_damping=1e4)
     factors = 1.0 - 0.3 * np.linspace(0.0, 1.0, n)[:, None] * np.array([0.0, 1.0, 0.0, 0.0])
-    vb.sweep(beam, car, factors, speed=50.0, dt=1e-3, chunk_size=1024, store=sys.argv[2], progress=False,
+    vb.sweep(beam, car, factors, speed=50.0, dt=2e-3, chunk_size=4096, store=sys.argv[2], progress=False,
              saveat=vb.SaveAt(channels=("midspan_acceleration",)))
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     out = {"peak": peak}
@@ -51,20 +51,19 @@ def _run(n, store, tmp_path):
 def test_hundred_thousand_scenarios_in_bounded_memory_and_read_lazily(tmp_path):
     big = _run(100_000, tmp_path / "big", tmp_path)
     small = _run(1_000, tmp_path / "small", tmp_path)
-    # The result is 10⁵ × 201 × 8 B = 161 MB. The sweep holds a chunk (1024 scenarios, 1.6 MB of
-    # outputs and scratch), the inputs (10⁵ × 4 factors, 3.2 MB, and their hash's copies): its peak
-    # grows by far less than the result from 10³ to 10⁵ scenarios. Bound: 16 MiB + 3 copies of the inputs.
-    result_bytes = 100_000 * 201 * 8
+    # The result is 10⁵ × 101 × 8 B = 81 MB. The sweep holds a chunk (4096 scenarios: 3.3 MB of
+    # outputs, as many of scratch), the inputs (10⁵ × 4 factors, 3.2 MB, and their hash's copies):
+    # from 10³ to 10⁵ scenarios its peak grows by at most 16 MiB + 3 copies of the inputs (26 MB).
     growth = big["peak"] - small["peak"]
-    assert growth < 16 * 2**20 + 3 * 100_000 * 4 * 8 + 0.05 * result_bytes, (growth, big["peak"], small["peak"])
-    # Reading one scenario reads its inner chunk (≤ 1 MiB) and the shard index, not the 161 MB store.
+    assert growth < 16 * 2**20 + 3 * 100_000 * 4 * 8, (growth, big["peak"], small["peak"])
+    # Reading one scenario reads its inner chunk (≤ 1 MiB) and the shard index, not the 81 MB store.
     assert big["read"] < 2**20 + 64 * 2**10, big["read"]
     # ... and it is that scenario's crossing, as a plain simulate gives it.
     beam = vb.Beam.uniform(length=10.0, E=2.0e11, I=0.01, mass_per_length=4000.0, n_elements=4)
     car = vb.QuarterCar(body_mass=4000.0, axle_mass=400.0, suspension_stiffness=4e5, tyre_stiffness=2e6,
                         suspension_damping=1e4)
     f = big["factor"]
-    res = vb.simulate(beam.with_stiffness_factors(np.array([1.0, f, 1.0, 1.0])), car, speed=50.0, dt=1e-3)
+    res = vb.simulate(beam.with_stiffness_factors(np.array([1.0, f, 1.0, 1.0])), car, speed=50.0, dt=2e-3)
     ref = np.asarray(res.bridge_acceleration(5.0))
     np.testing.assert_allclose(big["one"], ref, rtol=0, atol=1e-9 * np.abs(ref).max())
 
