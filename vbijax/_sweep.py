@@ -317,6 +317,10 @@ def sweep(
     v.check_nonnegative("approach_length", approach_length)
     chunk_size = v.check_int("chunk_size", chunk_size, 1)
     saveat, points = _check_saveat(saveat, beam)
+    if compression is not None and compression not in store_format.COMPRESSIONS:
+        raise ValueError(f"compression: must be None or one of {store_format.COMPRESSIONS}, got {compression!r}")
+    if store is None and (compression is not None or attrs):
+        raise ValueError("compression, attrs: apply to a store; give store=PATH")
     n_steps, n_samples = _run_length(beam, vehicle, vparams, speeds, road, float(dt), float(approach_length))
 
     devs = list(jax.local_devices() if devices is None else devices)
@@ -351,12 +355,8 @@ def sweep(
     mesh = jax.sharding.Mesh(np.array(devs), ("batch",))
     batch = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     whole = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
-    channels = jax.eval_shape(lambda: run(0))  # the chunk's output shapes, for the store's arrays (a trace, reused)
+    channels = jax.eval_shape(lambda: run(0))  # the chunk's output shapes, for the store's arrays (traced, not run)
     coords = _coords(vehicle, points, n, n_steps, float(dt), channels)
-    if compression is not None and compression not in store_format.COMPRESSIONS:
-        raise ValueError(f"compression: must be None or one of {store_format.COMPRESSIONS}, got {compression!r}")
-    if store is None and (compression is not None or attrs):
-        raise ValueError("compression, attrs: apply to a store; give store=PATH")
     # The lock first: two sweeps never create or fill one store at the same time.
     with store_format.writer_lock(None if store is None else Path(store), jax.process_index()):
         layout = {"inputs": inputs, "coords": coords, "channels": channels}
