@@ -89,6 +89,9 @@ def score(result, model, zone):
     if zone is None:
         out["ok"] = not zones
         out["max_loss"] = float(loss.max())
+        # Within 2 m of a support: where a truncated basis without the static correction fits spurious losses.
+        ends = (x < 2.0) | (x > float(model.length) - 2.0)
+        out["max_loss_at_supports"] = float(loss[ends].max())
         return out
     a, b, sev = zone
     inside = (x > a) & (x < b)
@@ -153,7 +156,9 @@ def main(argv=None):
     parser.add_argument("--posterior", type=int, default=0, metavar="N",
                         help="also draw N samples per chain (2 chains, N/2 warm-up steps) from each case's posterior "
                              "with inverse.sample_posterior (needs blackjax)")
-    parser.add_argument("--n-modes", type=int, default=24, help="bridge modes of the identification model (0: all)")
+    parser.add_argument("--n-modes", default="auto",
+                        help="bridge modes of the identification model: auto (default, the library's rule with the "
+                             "static correction), a number, or 0 for all")
     args = parser.parse_args(argv)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
@@ -172,7 +177,8 @@ def main(argv=None):
         "road_unknown": dict(zone=zone, road=road, road_estimate=True),
         "vehicle_off": dict(zone=zone, road=None, vehicle_off=off),
     }
-    options = {"model": inverse.ModelSettings(dt=1e-3, n_modes=args.n_modes or None)}
+    n_modes = "auto" if args.n_modes == "auto" else (int(args.n_modes) or None)
+    options = {"model": inverse.ModelSettings(dt=1e-3, n_modes=n_modes)}
     results = {}
     t0 = time.perf_counter()
     assert tuple(cases) == CASES
