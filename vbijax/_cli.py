@@ -14,8 +14,8 @@ import warnings
 from pathlib import Path
 
 _EPILOG_SCENARIO = "Scenario keys, units and defaults: docs/scenario-files.md; examples: examples/*.toml."
-#: What ``vbijax sweep`` adds to the store: the crossings' labels (read back by ``vbijax plot STORE/``).
-#: The store attribute that holds the sweep's labels (location, severity, speed, seed per crossing).
+#: The store attribute in which ``vbijax sweep`` keeps the crossings' labels (location, severity, speed,
+#: seed; read back by ``vbijax plot STORE/``).
 _SWEEP_LABELS = "vbijax.sweep-labels"
 
 
