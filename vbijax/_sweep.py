@@ -343,19 +343,23 @@ def sweep(
     manifest = _manifest((beam, vehicle, profile, contact), program, road, points, chunk, n_steps, vparams, inputs, n)
     shared = (beam, None if program.vehicle is not None else vehicle, profile, contact, jnp.asarray(points))
 
-    def run(i):
+    def chunk_args(i):
         idx = np.minimum(np.arange(i * chunk, (i + 1) * chunk), n - 1)  # pad with the last scenario
         args = (factors[idx], speeds[idx] if program.mapped_speed else speeds[0],
                 {k: a[idx] for k, a in vparams.items()}, keys[idx] if program.mapped_road else keys[0])
         if len(devs) > 1:  # the scenario axis split over the devices; a chunk's shared speed or key on each
             args = jax.device_put(args, (batch, batch if program.mapped_speed else whole, {k: batch for k in vparams},
                                          batch if program.mapped_road else whole))
-        return crossings(*shared, *args, program=program)
+        return args
+
+    def run(i):
+        return crossings(*shared, *chunk_args(i), program=program)
 
     mesh = jax.sharding.Mesh(np.array(devs), ("batch",))
     batch = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     whole = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
-    channels = jax.eval_shape(lambda: run(0))  # the chunk's output shapes, for the store's arrays (traced, not run)
+    # The chunk's output shapes, for the store's arrays: the program's own trace, which its first call reuses.
+    channels = crossings.eval_shape(*shared, *chunk_args(0), program=program)
     coords = _coords(vehicle, points, n, n_steps, float(dt), channels)
     # The lock first: two sweeps never create or fill one store at the same time.
     with store_format.writer_lock(None if store is None else Path(store), jax.process_index()):
