@@ -214,26 +214,21 @@ def _manifest(config, program: Program, road, points, chunk: int, n_steps: int, 
             "n_chunks": n_chunks, "channels": {o: CHANNELS[o] for o in program.outputs}}
 
 
-def _open_shared_store(store, manifest, layout: dict, compression, attrs):
-    """Open (process 0 creates) the store's zarr group in every process of a job; ``None`` without a store.
-
-    ``layout``: the ``inputs``, ``coords`` and ``channels`` (one chunk's
-    output shapes) of ``store_format.open_for_writing``.
-    """
+def _open_shared_store(store, open_store):
+    """Open (process 0 creates) the store's zarr group in every process of a job with ``open_store()``;
+    ``None`` without a store."""
     n_proc, proc = jax.process_count(), jax.process_index()
     if n_proc > 1 and store is None:
         raise ValueError("store: a multi-process sweep needs a store shared by all processes")
     group = None
-    args = (manifest, layout["inputs"], layout["coords"], layout["channels"], manifest["chunk_size"], compression,
-            attrs)
     if store is not None and proc == 0:
-        group = store_format.open_for_writing(store, *args)
+        group = open_store()
     if n_proc > 1:
         # The others open the store once process 0 has created it (opened at the same time, one
         # process would find the other's half-written group and refuse it).
         multihost_utils.sync_global_devices("vbijax.sweep.store")
         if proc != 0:
-            group = store_format.open_for_writing(store, *args)
+            group = open_store()
     return group
 
 
@@ -363,8 +358,8 @@ def sweep(
     coords = _coords(vehicle, points, n, n_steps, float(dt), channels)
     # The lock first: two sweeps never create or fill one store at the same time.
     with store_format.writer_lock(None if store is None else Path(store), jax.process_index()):
-        layout = {"inputs": inputs, "coords": coords, "channels": channels}
-        group = _open_shared_store(store, manifest, layout, compression, attrs)
+        group = _open_shared_store(store, lambda: store_format.open_for_writing(
+            store, manifest, inputs, coords, channels, chunk, compression, attrs))
         results = _drive_chunks(run, manifest["n_chunks"], n, chunk, n_samples, group, progress)
     if jax.process_count() > 1:
         multihost_utils.sync_global_devices("vbijax.sweep")

@@ -54,12 +54,17 @@ def trailing_dim(channel: str) -> str | None:
     return None
 
 
+def _channel_dims(name: str, ndim: int) -> tuple[str, ...]:
+    """A channel's dims: ``(scenario, t)`` and, with ``ndim`` 3, its per-sample axis."""
+    return ("scenario", "t") + ((trailing_dim(name),) if ndim == 3 else ())
+
+
 def _input_dims(name: str, ndim: int) -> tuple[str, ...]:
     return {"stiffness_factors": ("scenario", "element"), "road_keys": ("scenario", "key")}.get(
         name, ("scenario",) + tuple(f"{name}_{i}" for i in range(1, ndim)))
 
 
-def dataset(outputs: dict, inputs: dict, coords: dict, manifest: dict, attrs: dict | None = None):
+def dataset(outputs: dict, inputs: dict, coords: dict, manifest: dict):
     """The sweep's ``xarray.Dataset`` from arrays in memory: the layout of the store (module docs).
 
     ``outputs`` channel → (n_scenarios, n_t, …); ``inputs`` the scenario
@@ -68,13 +73,11 @@ def dataset(outputs: dict, inputs: dict, coords: dict, manifest: dict, attrs: di
     """
     import xarray as xr
 
-    data = {}
-    for name, a in outputs.items():
-        dims = ("scenario", "t") + ((trailing_dim(name),) if a.ndim == 3 else ())
-        data[name] = xr.Variable(dims, a, attrs={"description": CHANNELS[name]})
+    data = {name: xr.Variable(_channel_dims(name, a.ndim), a, attrs={"description": CHANNELS[name]})
+            for name, a in outputs.items()}
     coord_vars = {name: xr.Variable(_input_dims(name, np.ndim(a)), a) for name, a in inputs.items()}
     coord_vars.update({name: xr.Variable((name,), np.asarray(a)) for name, a in coords.items()})
-    return xr.Dataset(data, coords=coord_vars, attrs={**(attrs or {}), "vbijax": manifest})
+    return xr.Dataset(data, coords=coord_vars, attrs={"vbijax": manifest})
 
 
 def _inner_rows(rows: int, row_bytes: int) -> int:
@@ -107,10 +110,9 @@ def create(path: Path, manifest: dict, inputs: dict, coords: dict, channels: dic
     for name, spec in channels.items():
         per = tuple(spec.shape[1:])
         row_bytes = int(np.prod(per)) * np.dtype(spec.dtype).itemsize
-        dims = ("scenario", "t") + ((trailing_dim(name),) if len(per) == 2 else ())
         group.create_array(name, shape=(n,) + per, dtype=spec.dtype, shards=(chunk,) + per,
                            chunks=(_inner_rows(chunk, row_bytes),) + per, fill_value=np.nan,
-                           compressors=_codecs(compression), dimension_names=dims,
+                           compressors=_codecs(compression), dimension_names=_channel_dims(name, 1 + len(per)),
                            attributes={"description": CHANNELS[name], "coordinates": " ".join(inputs)})
     for name, a in inputs.items():
         a = np.asarray(a)
