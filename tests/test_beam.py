@@ -60,9 +60,12 @@ def test_stiff_spring_supports_approach_pins(qc_beam):
 def test_rayleigh_damping_gives_ratio_on_modes_1_and_2():
     beam = vb.Beam.uniform(**HC_BEAM)
     a, b = beam.rayleigh_coefficients()
-    w = 2 * math.pi * np.asarray(beam.natural_frequencies(3))
+    f = np.asarray(beam.natural_frequencies())
+    w = 2 * math.pi * f[:3]
     zeta = (float(a) / w + float(b) * w) / 2
-    np.testing.assert_allclose(zeta[:2], 0.03, rtol=1e-12)
+    # Two compiled eigensolves (with and without the damage factors) agree to eigh's round-off,
+    # ~eps·(ω_max/ω_k)² relative in ω_k.
+    np.testing.assert_allclose(zeta[:2], 0.03, rtol=8 * np.finfo(float).eps * (f[-1] / f[0]) ** 2)
     assert zeta[2] > 0.03
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import _validate as v
+from ._eigen import mass_normalised_modes, rayleigh_coefficients
 
 
 def hermite(xi: Float[ArrayLike, "*shape"], le: Float[ArrayLike, ""]) -> Float[Array, "*shape 4"]:
@@ -290,13 +291,7 @@ class Beam:
         """
         free = self.free_dofs
         k = self.stiffness_matrix(flexural_rigidity)[np.ix_(free, free)]
-        # L⁻¹ with M = LLᵀ, as an explicit matrix: it depends on the mass only,
-        # so under vmap over stiffness it stays unbatched and the batched work
-        # is plain matrix products (batched triangular solves are slow on CPU).
-        linv = jnp.linalg.inv(jnp.linalg.cholesky(self.mass_matrix()[np.ix_(free, free)]))
-        a = linv @ k @ linv.T
-        omega2, vecs = jnp.linalg.eigh(0.5 * (a + a.T))
-        phi_free = linv.T @ vecs
+        omega2, phi_free = mass_normalised_modes(k, self.mass_matrix()[np.ix_(free, free)])
         phi = jnp.zeros((self.n_dof, free.size), phi_free.dtype).at[free].set(phi_free)
         return omega2, phi
 
@@ -325,7 +320,7 @@ class Beam:
         n = n_free if n_modes is None else n_modes
         p = 2 * n + 8
         if method == "eigh" or p >= n_free:
-            omega2, phi = self._eigen()
+            omega2, phi = _eigen_program(self)
         else:
             omega2, phi = self._subspace_modes(n, p, undamaged)
         return jnp.sqrt(jnp.maximum(omega2[:n], 0.0)), phi[:, :n]
@@ -357,8 +352,8 @@ class Beam:
     def mode_shapes(self, x: Float[ArrayLike, ""] | Float[ArrayLike, " n_points"], n_modes: int | None = None
                     ) -> Float[Array, "n_points n_modes"]:
         """Mass-normalised mode shapes at positions ``x`` (m): ``(len(x), n_modes)``."""
-        _, phi = self.modes(n_modes, method="eigh")
-        return interpolate(phi, jnp.atleast_1d(v.as_float(x)), self.length, self.n_elements)
+        n = self.free_dofs.size if n_modes is None else n_modes
+        return _shapes_program(self, jnp.atleast_1d(v.as_float(x)))[:, :n]
 
     def rayleigh_coefficients(self) -> tuple[Float[Array, ""], Float[Array, ""]]:
         """(α_R, β_R) from ξ and the undamaged ω₁, ω₂ (Abuodeh & Redmond, eq. 8.3–8.4).
@@ -372,21 +367,27 @@ class Beam:
         omega2, _ = self._eigen(self.flexural_rigidity) if undamaged is None else undamaged
         w1 = jnp.sqrt(omega2[0])
         w2 = jnp.sqrt(omega2[1]) if omega2.shape[0] > 1 else w1
-        alpha = self.damping_ratio * 2.0 * w1 * w2 / (w1 + w2)
-        beta = self.damping_ratio * 2.0 / (w1 + w2)
-        return alpha, beta
+        return rayleigh_coefficients(self.damping_ratio, w1, w2)
 
     def static_deflection(self, x_load: Float[ArrayLike, ""], force: Float[ArrayLike, ""],
                           x: Float[ArrayLike, ""] | Float[ArrayLike, " n_points"]) -> Float[Array, " n_points"]:
         """Deflection (m, up positive) at ``x`` under a downward point ``force`` (N) at ``x_load``."""
+        return _static_program(self, v.as_float(x_load), v.as_float(force), jnp.atleast_1d(v.as_float(x)))
+
+    def _static_deflection(self, x_load, force, x):
         free = self.free_dofs
         k = self.stiffness_matrix()[np.ix_(free, free)]
-        e, xi = locate(jnp.asarray(x_load, float), self.length, self.n_elements)
+        e, xi = locate(x_load, self.length, self.n_elements)
         n = hermite(xi, self.element_length)
-        f = jnp.zeros(self.n_dof).at[2 * e + jnp.arange(4)].add(-force * n)
-        d = jnp.zeros(self.n_dof).at[free].set(jnp.linalg.solve(k, f[free]))
-        return interpolate(d[:, None], jnp.atleast_1d(jnp.asarray(x, float)), self.length, self.n_elements)[:, 0]
+        f = jnp.zeros(self.n_dof, n.dtype).at[2 * e + jnp.arange(4)].add(-force * n)
+        d = jnp.zeros(self.n_dof, n.dtype).at[free].set(jnp.linalg.solve(k, f[free]))
+        return interpolate(d[:, None], x, self.length, self.n_elements)[:, 0]
 
+
+# One compiled program per beam layout: eager, the assembly and solves would run op by op (seconds).
+_eigen_program = jax.jit(lambda beam: beam._eigen())
+_static_program = jax.jit(lambda beam, *args: beam._static_deflection(*args))
+_shapes_program = jax.jit(lambda beam, x: interpolate(beam._eigen()[1], x, beam.length, beam.n_elements))
 
 _UNDAMAGED_CACHE: collections.OrderedDict = collections.OrderedDict()
 _undamaged_program = jax.jit(lambda beam: beam._eigen(beam.flexural_rigidity))
