@@ -42,3 +42,26 @@ def yang_sprung_mass_acceleration(t, *, length, EI, m_beam, mass, stiffness, spe
         y = c * wv**2 / (wv**2 - w**2) * (np.cos(w * t) - np.cos(wv * t))
         acc += wv**2 * (amp * c * np.cos(w * t) - amp * y)
     return acc
+
+
+def cross_beam_grillage(*, force, length, EI_girder, GJ_girder, spacing, EI_cross):
+    """Three equal girders at y = −s, 0, s, simply supported with fork ends (twist held), joined by one
+    transverse beam at midspan; a downward ``force`` at the middle girder's midspan (slope-deflection
+    method, e.g. Hambly 1991, §5.2). Returns midspan deflections (middle, outer) in m and the outer
+    girders' twist ∂w/∂y at y = +s.
+
+    By symmetry the middle node neither twists nor turns; each outer girder acts on the cross beam
+    as a vertical spring k_g = 48EI/L³ and a torsional spring k_t = 4GJ/L (two fork-held halves).
+    The half cross beam (length s, slope 0 at y = 0) then gives, with k = EI_c/s³,
+
+        k_g δ_o + k (12(δ_o − δ_m) − 6sθ) = 0,
+        k_t θ + k (−6s(δ_o − δ_m) + 4s²θ) = 0,
+        k_g δ_m + 2k (12(δ_m − δ_o) + 6sθ) = −F.
+    """
+    kg = 48.0 * EI_girder / length**3
+    kt = 4.0 * GJ_girder / length
+    s, k = spacing, EI_cross / spacing**3
+    a = np.array([[-12 * k, kg + 12 * k, -6 * s * k],
+                  [6 * s * k, -6 * s * k, kt + 4 * s * s * k],
+                  [kg + 24 * k, -24 * k, 12 * s * k]])
+    return np.linalg.solve(a, np.array([0.0, 0.0, -force]))

@@ -68,3 +68,10 @@ from ._saveat import CHANNELS, SaveAt  # noqa: E402
 from ._sweep import load_sweep, sweep  # noqa: E402
 
 __all__ += ["RandomRoad", "CHANNELS", "SaveAt", "load_sweep", "sweep"]
+
+# 3D decks.
+from ._grillage import DeckSupport, Grillage  # noqa: E402
+from ._modal_bridge import ModalBridge  # noqa: E402
+from ._modal_bridge_file import read_modal_bridge  # noqa: E402
+
+__all__ += ["DeckSupport", "Grillage", "ModalBridge", "read_modal_bridge"]

@@ -1,0 +1,92 @@
+"""A deck's field at points (x, y): the interpolation rule of a grid of nodes.
+
+A 3D deck's nodes form a grid: stations ``x_0 < … < x_{n_x−1}`` along the
+span and lines ``y_0 < … < y_{n_y−1}`` across it (for a ``Grillage``, its
+girder lines). Node (i, j) sits at (x_i, y_j) and has the flat index
+``j·n_x + i`` (line by line). A nodal field carries at each node either the
+deflection w alone, or w and its slopes ``w_x = ∂w/∂x`` and ``w_y = ∂w/∂y``
+(DOFs ``3·node + (0, 1, 2)``).
+
+At (x, y) in the cell [x_i, x_{i+1}] × [y_j, y_{j+1}], with ξ = (x − x_i)/a,
+η = (y − y_j)/b, a and b the cell's sides:
+
+* **with slopes** (the rule of the grillage's own members): along each line
+  the girder's fields, w_j(x) cubic Hermite in (w, w_x) at its two nodes and
+  the twist θ_j(x) = (1 − ξ) w_y(i, j) + ξ w_y(i+1, j) linear (St Venant
+  torsion); across, cubic Hermite in (w_j, θ_j) and (w_{j+1}, θ_{j+1}):
+
+      w(x, y) = H₁(η) w_j(x) + b H₂(η) θ_j(x) + H₃(η) w_{j+1}(x) + b H₄(η) θ_{j+1}(x),
+
+  H the Hermite cubics (``_beam.hermite``). On a girder line this is the
+  girder element's field exactly, and at a station with a transverse member
+  that member's field exactly.
+* **without slopes**: bilinear, ``w = Σ (1 − ξ or ξ)(1 − η or η) w_corner``.
+
+With one line (a single girder) only the line's field is used and y must
+equal y_0. The rule is linear in the nodal values: a point's value is
+``Σ_k weight_k · field[index_k]``, and a force F at the point enters the
+nodes as ``weight_k · F`` at ``index_k``, the transpose, so that the work
+done by a moving force equals the work on the nodes (energy-consistent).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float, Int
+
+from ._beam import hermite
+
+
+def _cell(grid: Float[Array, " n"], s: Float[Array, " n_points"]):
+    """Cell index (0 … n − 2) and local coordinate ∈ [0, 1] of ``s`` on a sorted ``grid``."""
+    i = jnp.clip(jnp.searchsorted(grid, s, side="right") - 1, 0, grid.shape[0] - 2)
+    side = grid[i + 1] - grid[i]
+    return i, jnp.clip((s - grid[i]) / side, 0.0, 1.0), side
+
+
+def deck_weights(xs: Float[ArrayLike, " n_x"], ys: Float[ArrayLike, " n_y"], x: Float[ArrayLike, " n_points"],
+                 y: Float[ArrayLike, " n_points"], slopes: bool
+                 ) -> tuple[Int[Array, "n_points k"], Float[Array, "n_points k"]]:
+    """The rule's flat indices and weights at points (x, y) (m): ``field(x, y) = Σ weights·field[index]``.
+
+    ``slopes`` True: indices into DOFs ``3·node + d`` (d = 0 w, 1 w_x, 2 w_y),
+    k = 12 (4 with one line); False: into nodes, k = 4 (2 with one line).
+    """
+    xs, ys = jnp.asarray(xs), jnp.asarray(ys)
+    x, y = jnp.atleast_1d(jnp.asarray(x, xs.dtype)), jnp.atleast_1d(jnp.asarray(y, xs.dtype))
+    n_x = xs.shape[0]
+    i, xi, a = _cell(xs, x)
+    if ys.shape[0] == 1:
+        lines, across = [jnp.zeros_like(i)], [jnp.ones_like(x)]
+        twists = [jnp.zeros_like(x)]
+    else:
+        j, eta, b = _cell(ys, y)
+        h = hermite(eta, b)
+        lines, twists = [j, j + 1], [h[:, 1], h[:, 3]]
+        across = [h[:, 0], h[:, 2]] if slopes else [1.0 - eta, eta]
+    index, weight = [], []
+    for line, w_line, w_twist in zip(lines, across, twists):
+        left, right = line * n_x + i, line * n_x + i + 1
+        if slopes:
+            hx = hermite(xi, a)
+            index += [3 * left, 3 * left + 1, 3 * right, 3 * right + 1]
+            weight += [w_line * hx[:, 0], w_line * hx[:, 1], w_line * hx[:, 2], w_line * hx[:, 3]]
+            if ys.shape[0] > 1:
+                index += [3 * left + 2, 3 * right + 2]
+                weight += [w_twist * (1.0 - xi), w_twist * xi]
+        else:
+            index += [left, right]
+            weight += [w_line * (1.0 - xi), w_line * xi]
+    return jnp.stack(index, axis=-1), jnp.stack(weight, axis=-1)
+
+
+def evaluate(field: Float[Array, "n k"], index: Int[Array, "n_points m"], weight: Float[Array, "n_points m"]
+             ) -> Float[Array, "n_points k"]:
+    """The nodal ``field`` (flat, k columns) at the points whose rule is ``(index, weight)``."""
+    return jnp.einsum("pm,pmk->pk", weight, field[index])
+
+
+def spread(force: Float[Array, " n_points"], index: Int[Array, "n_points m"], weight: Float[Array, "n_points m"],
+           n: int) -> Float[Array, " n"]:
+    """Point forces onto the flat nodal vector of length ``n``: the transpose of ``evaluate``."""
+    return jnp.zeros(n, weight.dtype).at[index].add(weight * force[:, None])
