@@ -15,7 +15,7 @@ from ._road import ISO8608_GD, Profile, iso8608
 from ._simulate import Result, check_road_covers, simulate
 from ._validate import check_int, require_x64
 from ._spectrum import amplitude_spectrum, spectral_peak
-from ._vehicle import (HalfCar, LinearVehicle, MovingForce, MovingVehicle, QuarterCar, SprungMass, Vehicle,
+from ._vehicle import (FullCar, HalfCar, LinearVehicle, MovingForce, MovingVehicle, QuarterCar, SprungMass, Vehicle,
                        step_count)
 
 __version__ = "0.1.0"
@@ -26,7 +26,7 @@ __all__ = [
     "Profile", "iso8608", "Result", "simulate", "amplitude_spectrum", "spectral_peak", "HalfCar",
     "LinearVehicle", "MovingForce", "MovingVehicle", "QuarterCar", "SprungMass", "__version__",
     "check_road_covers", "step_count", "check_int", "require_x64", "Vehicle", "ContactLaw", "Integrator",
-    "auto_n_modes", "resolve_n_modes",
+    "auto_n_modes", "resolve_n_modes", "FullCar",
 ]
 
 # Scenario files, result files and figures (the user-facing side).

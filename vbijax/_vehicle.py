@@ -1,4 +1,4 @@
-"""Vehicle models: moving forces, sprung mass, quarter car, half car, generic.
+"""Vehicle models: moving forces, sprung mass, quarter car, half car, full car, generic.
 
 Every vehicle reduces to a ``LinearVehicle``: mass, damping and
 stiffness matrices of the vehicle on its suspension (tyres removed), a
@@ -61,6 +61,12 @@ class Vehicle(abc.ABC):
     def static_axle_loads(self, gravity: float = 9.81) -> Float[Array, " n_axles"]:
         """(n_axles,) static tyre forces, N, compression positive."""
 
+    def lateral(self) -> Float[Array, " n_axles"]:
+        """(n_axles,) m: each contact's offset across the road from the vehicle's centre line, left
+        positive; zero for the in-plane vehicles. On a ``Beam`` every contact rides the beam's line
+        and these play no part."""
+        return self.as_linear().lateral()
+
 
 @_register(static=("dof_names",))
 class LinearVehicle(Vehicle):
@@ -71,7 +77,9 @@ class LinearVehicle(Vehicle):
     kg·m², N·m·s/rad, N·m/rad). ``contact_matrix`` (n_axles, n): row j maps
     the DOFs to the vertical displacement of the top of tyre j.
     ``tyre_stiffness``/``tyre_damping`` (n_axles,) N/m, N·s/m.
-    ``axle_offsets`` (n_axles,) m behind the first axle (first entry 0).
+    ``axle_offsets`` (n_axles,) m behind the first axle (first entry 0);
+    ``lateral_offsets`` (n_axles,) m across, left positive (``None``: all 0),
+    for vehicles with two wheels per axle.
     """
 
     mass: Float[ArrayLike, "n_vehicle_dof n_vehicle_dof"]
@@ -82,9 +90,11 @@ class LinearVehicle(Vehicle):
     tyre_damping: Float[ArrayLike, " n_axles"]
     axle_offsets: Float[ArrayLike, " n_axles"]
     dof_names: tuple[str, ...] = ()
+    lateral_offsets: Float[ArrayLike, " n_axles"] | None = None
 
     def __post_init__(self):
-        if not all(v.is_numeric(getattr(self, f.name)) for f in dataclasses.fields(self) if f.name != "dof_names"):
+        fields = [getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "dof_names"]
+        if not all(v.is_numeric(a) for a in fields if a is not None):
             return  # JAX's placeholder leaves (see vbijax._validate.validate_fields)
         n = jnp.shape(self.mass)[0] if jnp.ndim(self.mass) == 2 else -1
         if jnp.shape(self.mass) != (n, n) or n < 0:
@@ -97,6 +107,9 @@ class LinearVehicle(Vehicle):
         v.check_shape("LinearVehicle.contact_matrix", self.contact_matrix, (na, n))
         v.check_shape("LinearVehicle.tyre_damping", self.tyre_damping, (na,))
         v.check_shape("LinearVehicle.axle_offsets", self.axle_offsets, (na,))
+        if self.lateral_offsets is not None:
+            v.check_shape("LinearVehicle.lateral_offsets", self.lateral_offsets, (na,))
+            v.check_finite("LinearVehicle.lateral_offsets", self.lateral_offsets)
         if self.dof_names and len(self.dof_names) != n:
             raise ValueError(f"LinearVehicle.dof_names: need {n} names, got {len(self.dof_names)}")
         v.check_finite("LinearVehicle.mass", self.mass)
@@ -121,6 +134,11 @@ class LinearVehicle(Vehicle):
 
     def as_linear(self) -> "LinearVehicle":
         return self
+
+    def lateral(self) -> Float[Array, " n_axles"]:
+        if self.lateral_offsets is None:
+            return jnp.zeros(self.n_axles)
+        return v.as_float(self.lateral_offsets)
 
     def offsets(self) -> Float[ArrayLike, " n_axles"]:
         """Axle offsets behind the first axle (m), built without JAX ops so they stay
@@ -334,6 +352,87 @@ class HalfCar(Vehicle):
             jnp.stack([f(self.front_tyre_damping), f(self.rear_tyre_damping)]),
             jnp.stack([zero, a + b]),
             self.dof_names,
+        )
+
+    def static_axle_loads(self, gravity: float = 9.81) -> Float[Array, " n_axles"]:
+        return self.as_linear().static_axle_loads(gravity)
+
+    def natural_frequencies(self) -> Float[Array, " n_vehicle_dof"]:
+        return self.as_linear().natural_frequencies()
+
+@_register(static=())
+class FullCar(Vehicle):
+    """Full car: body bounce, pitch and roll, and four unsprung masses (7 DOFs; e.g. Cebon 1999, §3.3).
+
+    DOFs ("bounce", "pitch", "roll", "front_left_axle", "front_right_axle",
+    "rear_left_axle", "rear_right_axle"); pitch positive when the front
+    rises, roll positive when the left side rises (right-handed about the
+    direction of travel, y to the left). The body point above wheel c at
+    (x_c, y_c) from the centre of mass moves by ``bounce + x_c·pitch +
+    y_c·roll``, with x_c = a (front) or −b (rear) and y_c = ±track_width/2.
+    Per-wheel fields: ``front_``/``rear_`` axle (unsprung) mass (kg),
+    suspension and tyre stiffness (N/m) and damping (N·s/m, default 0);
+    ``roll_inertia`` (kg·m²). Wheels in the order FL, FR, RL, RR.
+    """
+
+    body_mass: Float[ArrayLike, ""]
+    pitch_inertia: Float[ArrayLike, ""]
+    roll_inertia: Float[ArrayLike, ""]
+    front_axle_mass: Float[ArrayLike, ""]
+    rear_axle_mass: Float[ArrayLike, ""]
+    front_suspension_stiffness: Float[ArrayLike, ""]
+    rear_suspension_stiffness: Float[ArrayLike, ""]
+    front_tyre_stiffness: Float[ArrayLike, ""]
+    rear_tyre_stiffness: Float[ArrayLike, ""]
+    front_distance: Float[ArrayLike, ""]
+    rear_distance: Float[ArrayLike, ""]
+    track_width: Float[ArrayLike, ""]
+    front_suspension_damping: Float[ArrayLike, ""] = 0.0
+    rear_suspension_damping: Float[ArrayLike, ""] = 0.0
+    front_tyre_damping: Float[ArrayLike, ""] = 0.0
+    rear_tyre_damping: Float[ArrayLike, ""] = 0.0
+
+    def __post_init__(self):
+        v.validate_fields(self, {f.name: _nonneg if f.name.endswith("_damping") else _pos
+                                 for f in dataclasses.fields(self)})
+
+    dof_names = ("bounce", "pitch", "roll", "front_left_axle", "front_right_axle", "rear_left_axle",
+                 "rear_right_axle")
+    n_axles = 4
+
+    def offsets(self) -> tuple[Float[ArrayLike, ""], ...]:
+        wheelbase = self.front_distance + self.rear_distance
+        return (0.0, 0.0, wheelbase, wheelbase)
+
+    def lateral(self) -> Float[Array, " 4"]:
+        half = 0.5 * v.as_float(self.track_width)
+        return jnp.stack([half, -half, half, -half])
+
+    def as_linear(self) -> LinearVehicle:
+        f = v.as_float
+        a, b, half = f(self.front_distance), f(self.rear_distance), 0.5 * f(self.track_width)
+        zero, one = jnp.zeros_like(a), jnp.ones_like(a)
+        corners = [(a, half), (a, -half), (-b, half), (-b, -half)]
+        # Suspension c joins the body point above wheel c (bounce + x_c·pitch + y_c·roll) to its axle DOF.
+        links = [jnp.stack([one, x, y] + [-one if k == c else zero for k in range(4)])
+                 for c, (x, y) in enumerate(corners)]
+
+        def corner_matrix(front, rear):
+            return sum(f(k) * jnp.outer(e, e) for k, e in zip((front, front, rear, rear), links))
+
+        mass = jnp.diag(jnp.stack([f(self.body_mass), f(self.pitch_inertia), f(self.roll_inertia),
+                                   f(self.front_axle_mass), f(self.front_axle_mass), f(self.rear_axle_mass),
+                                   f(self.rear_axle_mass)]))
+        return LinearVehicle(
+            mass,
+            corner_matrix(self.front_suspension_damping, self.rear_suspension_damping),
+            corner_matrix(self.front_suspension_stiffness, self.rear_suspension_stiffness),
+            jnp.concatenate([jnp.zeros((4, 3)), jnp.eye(4)], axis=1),
+            jnp.stack([f(self.front_tyre_stiffness)] * 2 + [f(self.rear_tyre_stiffness)] * 2),
+            jnp.stack([f(self.front_tyre_damping)] * 2 + [f(self.rear_tyre_damping)] * 2),
+            jnp.stack([zero, zero, a + b, a + b]),
+            self.dof_names,
+            self.lateral(),
         )
 
     def static_axle_loads(self, gravity: float = 9.81) -> Float[Array, " n_axles"]:
