@@ -43,7 +43,7 @@ class SaveAt:
     returns a ``Result``; a tuple of ``CHANNELS`` names keeps only those,
     and ``simulate`` returns ``{name: (n_t, …)}`` plus ``"t"`` (``sweep``
     needs channels; it stores them per scenario). ``bridge_points`` (m, in
-    [0, L]): positions whose deflection, velocity and acceleration are
+    [0, L]; on a deck, (x, y) pairs): positions whose deflection, velocity and acceleration are
     computed inside the time loop (``Result.bridge_*_at_points``, the
     ``bridge_*`` channels); may be traced (``vmap``/``grad`` over them).
     ``acceleration``: ``"equilibrium"`` (default), the accelerations in
@@ -70,12 +70,15 @@ class SaveAt:
         points = self.bridge_points
         if v.is_concrete(points):
             pts = np.asarray(points, dtype=float)
-            if pts.ndim > 1:
-                raise ValueError(f"saveat.bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
+            if pts.ndim > 2 or (pts.ndim == 2 and pts.shape[1] != 2):
+                raise ValueError("saveat.bridge_points: must be a sequence of positions x (m), or of (x, y) pairs "
+                                 f"on a deck, got shape {pts.shape}")
             if not np.all(np.isfinite(pts)):
                 raise ValueError("saveat.bridge_points: must be finite positions (m), "
                                  f"got {np.atleast_1d(pts).tolist()}")
-            object.__setattr__(self, "bridge_points", tuple(float(x) for x in np.atleast_1d(pts)))
+            points = tuple(float(x) for x in np.atleast_1d(pts)) if pts.ndim < 2 else \
+                tuple((float(x), float(y)) for x, y in pts)
+            object.__setattr__(self, "bridge_points", points)
         if self.channels is not None and any(c.startswith("bridge_") for c in self.channels) \
                 and np.shape(self.bridge_points)[-1:] in ((0,), ()):
             raise ValueError("saveat.bridge_points: give positions (m) for the bridge_* channels")

@@ -364,7 +364,7 @@ def _build_vehicle(cfg: dict, key: str):
             vehicle = vh.LinearVehicle(
                 *(jnp.asarray(params[n], dtype=float) for n in ("mass", "damping", "stiffness", "contact_matrix",
                                                                 "tyre_stiffness", "tyre_damping", "axle_offsets")),
-                tuple(params["dof_names"]))
+                tuple(params["dof_names"]), jnp.asarray(params["lateral_offsets"], dtype=float))
         else:
             cls = {"sprung_mass": vh.SprungMass, "quarter_car": vh.QuarterCar, "half_car": vh.HalfCar}[cfg["type"]]
             vehicle = cls(**params)

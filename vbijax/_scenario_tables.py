@@ -40,7 +40,8 @@ VEHICLE_PARAMETERS = {
     "linear": (("mass", True, "matrix", "kg, kg m^2"), ("damping", False, "matrix", "N s/m"),
                ("stiffness", True, "matrix", "N/m"), ("contact_matrix", True, "matrix", "-"),
                ("tyre_stiffness", True, "pos", "N/m"), ("tyre_damping", False, "nonneg", "N s/m"),
-               ("axle_offsets", True, "nonneg", "m"), ("dof_names", False, "names", "-")),
+               ("axle_offsets", True, "nonneg", "m"), ("dof_names", False, "names", "-"),
+               ("lateral_offsets", False, "any", "m")),
 }
 #: Motion keys of each entry of an array of vehicles ([[vehicle]]).
 EVENT_KEYS = ("speed", "start", "acceleration")
@@ -123,6 +124,7 @@ def _linear_vehicle(t: Table) -> dict:
     cmat = matrix(t.key("contact_matrix"), t.raw("contact_matrix", MISSING), (na, n))
     ct = t.numbers("tyre_damping", [0.0] * na, length=na, ge=0, unit="N s/m")
     offsets = t.numbers("axle_offsets", length=na, ge=0, unit="m")
+    lateral = t.numbers("lateral_offsets", [0.0] * na, length=na, unit="m")
     names = t.array("dof_names", [f"dof{i}" for i in range(n)], min_len=n, max_len=n)
     for i, name in enumerate(names):
         if not isinstance(name, str) or not name:
@@ -144,7 +146,7 @@ def _linear_vehicle(t: Table) -> dict:
                                                      "(stiffness + contact_matrixᵀ·diag(tyre_stiffness)·"
                                                      "contact_matrix is singular)")
     return {"mass": mass, "damping": damping, "stiffness": stiffness, "contact_matrix": cmat, "tyre_stiffness": kt,
-            "tyre_damping": ct, "axle_offsets": offsets, "dof_names": list(names)}
+            "tyre_damping": ct, "axle_offsets": offsets, "dof_names": list(names), "lateral_offsets": lateral}
 
 
 def vehicle_config(data, path: str, with_event: bool) -> dict:

@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float
 
+from . import _deck_model as deck_model
 from . import _validate as v
 from ._batching import split_leading, vmap_batch_last, vmap_in_chunks
 from ._beam import Beam, hermite, interpolate, locate, undamaged_eigen
@@ -97,6 +98,9 @@ class CoupledSystem:
         element indices are either shared by the batch, ``(n_axles,)``, or
         one per scenario, ``(n_axles, *batch)``.
         """
+        if "index" in drive:
+            # A deck: the deck rule's DOFs per contact (m, k), one run (no batch axes in the loop).
+            return jnp.sum(drive["shape"][:, :, None] * self.mode_shapes[drive["index"]], axis=1)
         elem, shape = drive["element"], drive["shape"]
         idx = 2 * elem[:, None] + jnp.arange(4).reshape((1, 4) + (1,) * (elem.ndim - 1))  # (m, 4, *batch?)
         if idx.ndim == 2 and small_loops():
@@ -246,6 +250,8 @@ class Result:
     residual_flexibility: Float[Array, "n_dof n_dof"] | None = None
 
     def _field(self, modal, x):
+        if self.n_elements == 0:
+            raise ValueError("x: a deck's response is read at (x, y) points: give them as SaveAt(bridge_points=...)")
         x_arr = jnp.atleast_1d(jnp.asarray(x, self.t.dtype))
         shapes = interpolate(self.mode_shapes, x_arr, self.length, self.n_elements)  # (nx, n_modes)
         out = modal @ shapes.T
@@ -315,14 +321,20 @@ def _vehicles(vehicle, speed, acceleration, approach_length):
     return (MovingVehicle(vehicle, speed, start, acceleration),)
 
 
+def _span(bridge):
+    """The bridge's length (m): a beam's, or a deck's extent along x."""
+    return deck_model.length(bridge) if deck_model.is_deck(bridge) else bridge.length
+
+
 def _end_time(beam, moving):
     """Time at which the last axle of the last vehicle leaves the span (concrete inputs)."""
-    return max(exit_time(float(beam.length), float(mv.start), float(mv.speed), float(mv.acceleration),
+    return max(exit_time(float(_span(beam)), float(mv.start), float(mv.speed), float(mv.acceleration),
                          np.asarray(mv.vehicle.offsets(), float).tolist()) for mv in moving)
 
 
-def _drive(beam, moving, road, t):
-    """Per-step inputs of the scan: contact elements, masked shape functions, road."""
+def _drive(beam, moving, road, t, lane_offset=0.0):
+    """Per-step inputs of the scan: contact elements, masked shape functions, road. On a deck: the deck
+    rule's DOF indices and weights at (x, lane_offset + each wheel's lateral offset)."""
     pos, vel = [], []
     for mv in moving:
         lin = mv.vehicle.as_linear()
@@ -331,16 +343,21 @@ def _drive(beam, moving, road, t):
         vel.append(jnp.broadcast_to((mv.speed + mv.acceleration * t)[:, None], (t.shape[0], lin.n_axles)))
     x = jnp.concatenate(pos, axis=1)
     xdot = jnp.concatenate(vel, axis=1)
-    elem, xi = locate(x, beam.length, beam.n_elements)
-    on = (x >= 0.0) & (x <= beam.length)
-    shape = hermite(xi, beam.element_length) * on[..., None]
+    if deck_model.is_deck(beam):
+        y = lane_offset + jnp.concatenate([mv.vehicle.lateral() for mv in moving])
+        index, shape = deck_model.contact_rule(beam, x, y)
+        contact = {"index": index, "shape": shape}
+    else:
+        elem, xi = locate(x, beam.length, beam.n_elements)
+        on = (x >= 0.0) & (x <= beam.length)
+        contact = {"element": elem, "shape": hermite(xi, beam.element_length) * on[..., None]}
     if road is None:
         r = jnp.zeros_like(x)
         rd = jnp.zeros_like(x)
     else:
         r = road(x)
         rd = road.slope(x) * xdot
-    return x, {"element": elem, "shape": shape, "road": r, "road_rate": rd}
+    return x, {**contact, "road": r, "road_rate": rd}
 
 
 def build_system(beam: Beam, moving, contact, gravity, n_modes, undamaged=None, static_correction=False
@@ -350,10 +367,15 @@ def build_system(beam: Beam, moving, contact, gravity, n_modes, undamaged=None, 
     ``static_correction``: keep the residual flexibility of the modes left
     out (when ``n_modes`` truncates the basis; with all modes it is zero).
     """
-    omega, phi = beam._modes(n_modes, undamaged=undamaged)
-    truncated = phi.shape[1] < beam.free_dofs.size
-    residual = residual_flexibility(beam, phi) if static_correction and truncated else None
-    alpha_r, beta_r = beam._rayleigh_coefficients(undamaged)
+    if deck_model.is_deck(beam):
+        omega2, phi, modal_damping = deck_model.modes(beam, n_modes)
+        residual, n_elements = None, 0
+    else:
+        omega, phi = beam._modes(n_modes, undamaged=undamaged)
+        truncated = phi.shape[1] < beam.free_dofs.size
+        residual = residual_flexibility(beam, phi) if static_correction and truncated else None
+        alpha_r, beta_r = beam._rayleigh_coefficients(undamaged)
+        omega2, modal_damping, n_elements = omega**2, alpha_r + beta_r * omega**2, beam.n_elements
     lins = [mv.vehicle.as_linear() for mv in moving]
     loads, solved, forced, a0 = [], [], [], 0
     for mv, lin in zip(moving, lins):
@@ -370,10 +392,10 @@ def build_system(beam: Beam, moving, contact, gravity, n_modes, undamaged=None, 
     load = jnp.concatenate(loads)
     k = jnp.concatenate([l.tyre_stiffness for l in lins])
     return CoupledSystem(
-        omega**2, alpha_r + beta_r * omega**2, phi, beam.length,
+        omega2, modal_damping, phi, _span(beam),
         _block_diag([l.mass for l in lins]), _block_diag([l.damping for l in lins]),
         _block_diag([l.stiffness for l in lins]), lmat, k, jnp.concatenate([l.tyre_damping for l in lins]),
-        load, contact.static_compression(load, k), contact, beam.n_elements, tuple(solved), tuple(forced),
+        load, contact.static_compression(load, k), contact, n_elements, tuple(solved), tuple(forced),
         residual,
     )
 
@@ -410,7 +432,7 @@ def _cast(tree, dtype):
 
 
 def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_modes, dtype=None, undamaged=None,
-            static_correction=False, n_valid=None):
+            static_correction=False, n_valid=None, lane_offset=0.0):
     """Everything the time loop needs, built once outside it (traceable).
 
     The modal decomposition and the static start are always computed in
@@ -424,12 +446,13 @@ def prepare(beam, moving, road, contact, dt, gravity, *, integrator, n_steps, n_
     its contact points. ``n_valid`` (≤ ``n_steps``, may be traced): the
     run's own step count when ``n_steps`` is a bucket's (``bucket_steps``);
     the drive stops at its end time, and the steps after it are trimmed by
-    the caller. Returns ``(system, stepper, state0, rest, t, x, drive)``.
+    the caller. ``lane_offset`` (m): on a deck, the y of the vehicles' centre line.
+    Returns ``(system, stepper, state0, rest, t, x, drive)``.
     """
     system = build_system(beam, moving, contact, gravity, n_modes, undamaged, static_correction)
     steps = jnp.arange(n_steps + 1)
     t = dt * (steps if n_valid is None else jnp.minimum(steps, n_valid))
-    x, drive = _drive(beam, moving, road, t)
+    x, drive = _drive(beam, moving, road, t, lane_offset)
     first = jax.tree_util.tree_map(lambda a: a[0], drive)
     rest = jax.tree_util.tree_map(lambda a: a[1:], drive)
     stepper = integrator.factorise(system, dt)
@@ -515,16 +538,20 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
 
 @partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
                                    "acceleration_output", "static_correction", "channels", "midspan_first"))
-def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=None, *, integrator, n_steps, n_modes,
+def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=None, lane_offset=0.0, *, integrator,
+         n_steps, n_modes,
          dtype=None, checkpoint_every=None, acceleration_output="equilibrium", static_correction=False, channels=None,
          midspan_first=False) -> Result | dict:
-    def core(beam, moving, road, contact, dt, gravity, undamaged, points):
+    # lane_offset enters as an argument: the batching and derivative rules of vmap_in_chunks must not
+    # close over the caller's traced values.
+    def core(beam, moving, road, contact, dt, gravity, undamaged, points, lane_offset):
         system, stepper, state0, rest, t, x, drive = prepare(
             beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
-            dtype=dtype, undamaged=undamaged, static_correction=static_correction, n_valid=n_valid)
+            dtype=dtype, undamaged=undamaged, static_correction=static_correction, n_valid=n_valid,
+            lane_offset=lane_offset)
         residual = system.residual_flexibility
-
-        shapes = interpolate(system.mode_shapes, points, beam.length, beam.n_elements).astype(state0.bridge.dtype)
+        deck = deck_model.is_deck(beam)
+        shapes = _point_shapes(beam, system.mode_shapes, points).astype(state0.bridge.dtype)
 
         def loop(system, stepper, state0, rest, shapes, checkpoint_every=checkpoint_every):
             def emit(s):
@@ -537,7 +564,7 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=No
 
             return integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
 
-        if system.mode_shapes.shape[1] <= TRAILING_MAX_MODES:
+        if system.mode_shapes.shape[1] <= TRAILING_MAX_MODES and not deck:
             # Under vmap, scenarios last: every operation of a step a loop over them (see _small).
             # Not differentiated, the loop needs no checkpoints.
             loop = vmap_batch_last(loop, ("const", "const", "carry", "shared", "const"),
@@ -554,8 +581,8 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=No
             contact_displacement=hist["gap"] + hist["y"] @ system.contact_matrix.T, road_elevation=road_elev,
             modal_displacement=hist["q"], modal_velocity=hist["qd"], modal_acceleration=hist["qdd"],
             modal_stiffness=system.bridge_stiffness,
-            mode_shapes=system.mode_shapes, length=_cast(beam.length, hist["q"].dtype),
-            static_load=system.static_load, contact_residual=hist["residual"], n_elements=beam.n_elements,
+            mode_shapes=system.mode_shapes, length=_cast(system.length, hist["q"].dtype),
+            static_load=system.static_load, contact_residual=hist["residual"], n_elements=system.n_elements,
             dof_names=names, points=points, bridge_displacement_at_points=hist["wp"],
             bridge_velocity_at_points=hist["vp"], bridge_acceleration_at_points=hist["ap"],
             residual_flexibility=residual,
@@ -563,7 +590,16 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=No
         return result if channels is None else select_channels(result, channels, midspan_first)
 
     # Under vmap, groups of scenarios one after the other: a group's set-up and loop stay in cache.
-    return vmap_in_chunks(core, vmap_group())(beam, moving, road, contact, dt, gravity, undamaged, points)
+    return vmap_in_chunks(core, vmap_group())(beam, moving, road, contact, dt, gravity, undamaged, points,
+                                             lane_offset)
+
+
+def _point_shapes(bridge, phi, points):
+    """The mode shapes at the output points: (n_p, n_modes)."""
+    if deck_model.is_deck(bridge):
+        index, weight = deck_model.contact_rule(bridge, points[:, 0], points[:, 1])
+        return jnp.sum(weight[:, :, None] * phi[index], axis=1)
+    return interpolate(phi, points, bridge.length, bridge.n_elements)
 
 
 def simulate(
@@ -584,8 +620,17 @@ def simulate(
     checkpoint_every: int | None = None,
     saveat: SaveAt | None = None,
     static_correction: bool = True,
+    lane_offset: Float[ArrayLike, ""] = 0.0,
 ) -> Result | dict:
-    """Simulate vehicles crossing a beam; returns a ``Result``.
+    """Simulate vehicles crossing a beam or a deck; returns a ``Result``.
+
+    ``beam``: a ``vb.Beam``, or a 3D deck, ``vb.Grillage`` or
+    ``vb.ModalBridge``, on which each wheel runs along y = ``lane_offset``
+    (m) + its lateral offset (``Vehicle.lateral``); on a deck
+    ``SaveAt.bridge_points`` are (x, y) pairs, ``n_modes="auto"`` keeps a
+    grillage's modes up to the beam's cutoff and all of a modal bridge's,
+    and the static correction is not available (a truncated basis needs
+    ``static_correction=False``).
 
     ``vehicle``: a vehicle (with ``speed`` m/s, ``acceleration`` m/s² and
     ``approach_length`` m of rigid road before the bridge; its first axle
@@ -637,8 +682,9 @@ def simulate(
     derivatives are those of the plain ``vmap``.
     """
     v.require_x64("simulate")
-    if not isinstance(beam, Beam):
-        raise ValueError(f"beam: must be a vb.Beam, got {type(beam).__name__}")
+    deck = deck_model.is_deck(beam)
+    if not (isinstance(beam, Beam) or deck):
+        raise ValueError(f"beam: must be a vb.Beam, vb.Grillage or vb.ModalBridge, got {type(beam).__name__}")
     integrator = _HHT if integrator is None else integrator
     if not isinstance(integrator, Integrator):
         raise ValueError(f"integrator: must be vb.HHT or vb.Newmark, got {type(integrator).__name__}")
@@ -649,12 +695,17 @@ def simulate(
         raise ValueError(f"road: must be a vb.Profile (e.g. from vb.iso8608) or None, got {type(road).__name__}")
     v.check_positive("dt", dt)
     v.check_positive("gravity", gravity)
-    _check_beam(beam)
+    if not deck:
+        _check_beam(beam)
     moving = _vehicles(vehicle, speed, acceleration, approach_length)
-    n_modes = resolve_n_modes(n_modes, beam, dt)
+    if deck:
+        deck_model.check_lanes(beam, moving, lane_offset)
+        n_modes = deck_model.resolve_n_modes(n_modes, beam, dt)
+    else:
+        n_modes = resolve_n_modes(n_modes, beam, dt)
     if duration is None:
         kinematics = [(mv.speed, mv.start, mv.acceleration, mv.vehicle.offsets()) for mv in moving]
-        if not v.is_concrete((beam.length, kinematics, dt)):
+        if not v.is_concrete((_span(beam), kinematics, dt)):
             raise ValueError("duration: required (s) when the beam length, speeds or dt are traced")
         duration = _end_time(beam, moving)
     v.check_positive("duration", duration)
@@ -668,18 +719,25 @@ def simulate(
     if checkpoint_every is not None:
         v.check_int("checkpoint_every", checkpoint_every, 0)
     saveat = check_saveat(saveat)
-    points = _check_points(saveat.points(beam.length), beam)
-    static_correction = check_static_correction(static_correction, beam)
+    if deck:
+        if saveat.midspan_first:
+            raise ValueError("saveat.channels: midspan_* channels are a beam's; on a deck give (x, y) "
+                             "bridge_points and the bridge_* channels")
+        points = deck_model.check_points(saveat.bridge_points, beam)
+        static_correction = deck_model.check_static_correction(static_correction, n_modes)
+    else:
+        points = _check_points(saveat.points(beam.length), beam)
+        static_correction = check_static_correction(static_correction, beam)
     static = dict(integrator=integrator, n_modes=n_modes, dtype=dtype, checkpoint_every=checkpoint_every,
                   acceleration_output=saveat.acceleration, static_correction=static_correction,
                   channels=saveat.channels, midspan_first=saveat.midspan_first)
     gravity = np.float64(gravity) if v.is_concrete(gravity) else gravity
-    dynamic = (beam, moving, road, contact, np.float64(dt), gravity, undamaged_eigen(beam), points)
+    dynamic = (beam, moving, road, contact, np.float64(dt), gravity, None if deck else undamaged_eigen(beam), points)
     # Called eagerly (no caller's trace), a step count other than the first met by this program
     # runs on a bucket's, so that nearby speeds share one compiled program; under a trace, its own.
     eager = is_eager(dynamic)
     n_run = run_length(n_steps, signature(tuple(static.items()), dynamic)) if eager else n_steps
-    out = _run(*dynamic, np.int32(n_steps) if eager else None, n_steps=n_run, **static)
+    out = _run(*dynamic, np.int32(n_steps) if eager else None, lane_offset, n_steps=n_run, **static)
     return out if n_run == n_steps else trim_steps(out, n_steps + 1)
 
 

@@ -1,0 +1,106 @@
+"""Crossings of 3D decks (Grillage, ModalBridge) through the one engine of vb.simulate."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import HC_VEHICLE
+from finite_differences import ROUND_OFF, assert_directional_derivative
+
+import vbijax as vb
+
+L, E, I, M = 21.3, 200e9, 0.0842, 5600.0
+FULL = dict(body_mass=12404.0, pitch_inertia=172160.0, roll_inertia=31000.0, front_axle_mass=362.7,
+            rear_axle_mass=362.7, front_suspension_stiffness=363906.0, rear_suspension_stiffness=984517.0,
+            front_tyre_stiffness=986450.0, rear_tyre_stiffness=2367500.0, front_distance=3.0, rear_distance=3.0,
+            track_width=2.0)
+
+
+def _deck(**kw):
+    """Three girders 2.5 m apart, transverse members every 2.13 m, 3 % Rayleigh damping."""
+    return vb.Grillage.uniform(L, 3, 2.5, 10, E * I / 3, 3e9, M / 3, 600.0, 2e9, 2e8, cross_spacing=2.13,
+                               damping_ratio=0.03, **kw)
+
+
+def test_one_girder_deck_runs_as_the_beam():
+    n = 20
+    beam = vb.Beam.uniform(L, E, I, M, n, damping_ratio=0.03)
+    # Torsion stiff enough that modes 1 and 2, which fix the Rayleigh damping, are the bending ones.
+    girder = vb.Grillage.uniform(L, 1, 0.0, n, E * I, 1e11, M, 2000.0, 1.0, 1.0, damping_ratio=0.03,
+                                 supports="fork")
+    phi = np.asarray(girder.modes()[1])
+    bending = np.flatnonzero(np.abs(phi[2::3]).max(axis=0) < 1e-6 * np.abs(phi).max())
+    car = vb.HalfCar(**HC_VEHICLE)
+    road = vb.iso8608(jax.random.PRNGKey(0), "A", length=36.0, start=-7.0)
+    # Fifteen bending modes on both (the girder's first 15 bending modes come first among its modes
+    # with the torsion ones between them, which the wheels on the girder line do not excite).
+    run = dict(speed=10.0, dt=1e-3, road=road, static_correction=False)
+    on_beam = vb.simulate(beam, car, n_modes=15, saveat=vb.SaveAt(bridge_points=[L / 2]), **run)
+    on_deck = vb.simulate(girder, car, n_modes=int(bending[14]) + 1, saveat=vb.SaveAt(bridge_points=[(L / 2, 0.0)]),
+                          **run)
+    # Two eigensolves of the same bending problem (one with the torsion DOFs beside it): agreement to
+    # the forward model's round-off floor.
+    for name in ("vehicle_acceleration", "contact_force", "bridge_acceleration_at_points"):
+        a, b = np.asarray(getattr(on_beam, name)), np.asarray(getattr(on_deck, name))
+        np.testing.assert_allclose(b, a, atol=ROUND_OFF * np.abs(a).max(), err_msg=name)
+
+
+def test_a_modal_bridge_from_the_grillage_reproduces_its_run():
+    deck, car = _deck(), vb.FullCar(**FULL)
+    points = vb.SaveAt(bridge_points=[(10.0, 0.0), (12.0, -2.5)])
+    direct = vb.simulate(deck, car, speed=12.0, dt=2e-3, lane_offset=0.4, n_modes=None, saveat=points)
+    modal = vb.simulate(deck.to_modal_bridge(), car, speed=12.0, dt=2e-3, lane_offset=0.4, saveat=points)
+    for name in ("vehicle_acceleration", "contact_force", "bridge_displacement_at_points"):
+        a, b = np.asarray(getattr(direct, name)), np.asarray(getattr(modal, name))
+        np.testing.assert_allclose(b, a, atol=1e-12 * np.abs(a).max(), err_msg=name)
+
+
+def test_a_symmetric_car_on_the_centre_line_does_not_roll_and_an_offset_one_does():
+    deck, car = _deck(), vb.FullCar(**FULL)
+    points = vb.SaveAt(bridge_points=[(L / 2, -2.5), (L / 2, 2.5)])
+    centre = vb.simulate(deck, car, speed=12.0, dt=2e-3, saveat=points, static_correction=False, n_modes=20)
+    acc = np.asarray(centre.vehicle_acceleration)
+    assert np.abs(acc[:, 2]).max() <= 1e-9 * np.abs(acc[:, 0]).max()  # roll
+    p = np.asarray(centre.contact_force)
+    np.testing.assert_allclose(p[:, 0], p[:, 1], rtol=1e-10)
+    w = np.asarray(centre.bridge_displacement_at_points)
+    np.testing.assert_allclose(w[:, 0], w[:, 1], atol=1e-10 * np.abs(w).max())
+    offset = vb.simulate(deck, car, speed=12.0, dt=2e-3, saveat=points, static_correction=False, n_modes=20,
+                         lane_offset=1.0)
+    w = np.asarray(offset.bridge_displacement_at_points)
+    assert w[:, 1].min() < w[:, 0].min() < 0  # the edge girder nearer the lane sags more
+    assert np.abs(np.asarray(offset.vehicle_acceleration)[:, 2]).max() > 1e-4
+
+
+def test_vmap_over_damage_equals_a_loop_and_its_gradient_is_right():
+    deck, car = _deck(), vb.FullCar(**FULL)
+    saveat = vb.SaveAt(channels=("vehicle_acceleration",))
+
+    def run(factors):
+        return vb.simulate(deck.with_stiffness_factors(factors), car, speed=15.0, dt=2e-3, lane_offset=0.5,
+                           n_modes=12, static_correction=False, duration=1.6, saveat=saveat)["vehicle_acceleration"]
+
+    factors = jnp.stack([jnp.ones(deck.n_members), deck.zone_factors(2, 9.0, 13.0, 0.3),
+                         deck.zone_factors(0, 2.0, 6.0, 0.5)])
+    batch = jax.jit(jax.vmap(run))(factors)
+    for f, b in zip(factors, batch):
+        a = run(f)
+        np.testing.assert_allclose(b, a, atol=ROUND_OFF * np.abs(np.asarray(a)).max())
+
+    def loss(f):
+        return jnp.sum(run(f) ** 2)
+
+    base = 0.9 * factors[1]
+    direction = jax.random.uniform(jax.random.PRNGKey(1), (deck.n_members,), minval=-1.0)
+    assert_directional_derivative(jax.grad(loss)(base) @ direction, loss, base, direction, h=5e-3)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(lane_offset=2.0), r"lane_offset: puts wheels at y = \[3.0, 1.0, 3.0, 1.0\] m, off the deck's width"),
+    (dict(saveat=vb.SaveAt(bridge_points=[(30.0, 0.0)])), "saveat.bridge_points: on a deck"),
+    (dict(n_modes=5), "static_correction: not available on a deck"),
+    (dict(saveat=vb.SaveAt(channels=("midspan_acceleration",))), "midspan_\\* channels are a beam's"),
+])
+def test_bad_deck_runs_name_the_field(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        vb.simulate(_deck(), vb.FullCar(**FULL), speed=12.0, dt=2e-3, **kwargs)

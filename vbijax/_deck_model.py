@@ -1,0 +1,123 @@
+"""A 3D deck (``Grillage`` or ``ModalBridge``) as the time loop sees it: modes, modal damping, the
+deck rule at the wheels, and the checks of a run on it.
+
+The coupled step is the same as on a beam (``vbijax._simulate``): the bridge
+in modal coordinates, the tyres through the mode shapes at the contact
+points. On a deck a contact point is (x, y): x from the vehicle's motion,
+y = ``lane_offset`` + the wheel's lateral offset (``Vehicle.lateral``), and
+its mode-shape values come from the deck rule (``vbijax._deck_field``). Modal
+damping is ``2 ξ_k ω_k`` per mode: the Rayleigh ``α_R + β_R ω_k²`` of a
+grillage, the given ratios of a modal bridge.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from . import _validate as v
+from ._deck_field import deck_weights
+from ._grillage import Grillage
+from ._modal_bridge import ModalBridge
+from ._modal_basis import AUTO_FREQUENCY, AUTO_STEP_PRODUCT
+
+DECKS = (Grillage, ModalBridge)
+
+
+def is_deck(bridge) -> bool:
+    return isinstance(bridge, DECKS)
+
+
+def grid(deck):
+    """(stations (n_x,), lines (n_y,), slopes): the deck rule's grid."""
+    if isinstance(deck, Grillage):
+        return deck.station_positions, deck.girder_y, True
+    return deck.stations, deck.lines, deck.has_slopes
+
+
+def length(deck):
+    """The span (m): the deck runs over 0 ≤ x ≤ length."""
+    return deck.length if isinstance(deck, Grillage) else deck.stations[-1]
+
+
+def n_available(deck) -> int:
+    return deck.free_dofs.size if isinstance(deck, Grillage) else deck.n_modes
+
+
+def modes(deck, n_modes: int | None):
+    """(ω² (n,), Φ (n_grid, n), modal damping 2ξω (n,)) of the first ``n_modes`` (``None``: all)."""
+    if isinstance(deck, Grillage):
+        omega, phi = deck.modes(n_modes)
+        alpha, beta = deck.rayleigh_coefficients()
+        return omega**2, phi, alpha + beta * omega**2
+    n = deck.n_modes if n_modes is None else n_modes
+    omega = deck.omega[:n]
+    return omega**2, deck.shapes[:, :n], 2.0 * deck.damping_ratios[:n] * omega
+
+
+def resolve_n_modes(n_modes, deck, dt) -> int | None:
+    """``n_modes`` for a deck: an int in [1, available], ``None`` (all), or ``"auto"``: every mode of a
+    ``ModalBridge`` (its exporter chose them); for a ``Grillage`` those up to
+    ``max(AUTO_FREQUENCY, AUTO_STEP_PRODUCT/dt)``, the beam's rule (``vbijax.auto_n_modes``)."""
+    available = n_available(deck)
+    if isinstance(n_modes, str):
+        if n_modes != "auto":
+            raise ValueError(f"n_modes: must be an int in [1, {available}], None (all modes) or 'auto', "
+                             f"got {n_modes!r}")
+        if isinstance(deck, ModalBridge):
+            return None
+        cutoff = max(AUTO_FREQUENCY, AUTO_STEP_PRODUCT / float(dt))
+        n_modes = max(int(np.sum(np.asarray(deck.natural_frequencies()) <= cutoff)), 1)
+    elif n_modes is not None:
+        v.check_int("n_modes", n_modes, 1)
+        if n_modes > available:
+            raise ValueError(f"n_modes: must be <= {available} (the deck's modes), got {n_modes}")
+    return None if n_modes is None or n_modes >= available else int(n_modes)
+
+
+def check_static_correction(value, n_modes) -> bool:
+    """Decks run without the static correction: refused where it would matter (a truncated basis)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"static_correction: must be True or False, got {value!r}")
+    if value and n_modes is not None:
+        raise ValueError("static_correction: not available on a deck (Grillage, ModalBridge) yet; with a "
+                         "truncated basis pass static_correction=False, which drops the left-out modes' "
+                         "quasi-static deflection, or keep every mode (n_modes=None)")
+    return False
+
+
+def contact_rule(deck, x, y):
+    """The deck rule's (indices, weights) at contact points (x, y) of any shape, zero off the deck in x."""
+    stations, lines, slopes = grid(deck)
+    index, weight = deck_weights(stations, lines, x.reshape(-1), jnp.broadcast_to(y, x.shape).reshape(-1), slopes)
+    on = ((x >= 0.0) & (x <= length(deck))).reshape(-1, 1)
+    return index.reshape(x.shape + index.shape[-1:]), (weight * on).reshape(x.shape + weight.shape[-1:])
+
+
+def check_lanes(deck, moving, lane_offset) -> None:
+    """Every wheel's line across the deck (lane_offset + lateral offsets) on the deck's width."""
+    _, lines, _ = grid(deck)
+    if not v.is_concrete((lines, lane_offset, [mv.vehicle.lateral() for mv in moving])):
+        return
+    lo, hi = float(np.asarray(lines)[0]), float(np.asarray(lines)[-1])
+    for mv in moving:
+        y = float(lane_offset) + np.asarray(mv.vehicle.lateral(), float)
+        if np.any(y < lo - 1e-9) or np.any(y > hi + 1e-9):
+            raise ValueError(f"lane_offset: puts wheels at y = {np.round(y, 6).tolist()} m, off the deck's width "
+                             f"[{lo:g}, {hi:g}] m (lane_offset {float(lane_offset):g} m plus the wheels' lateral "
+                             "offsets)")
+
+
+def check_points(points, deck):
+    """``SaveAt.bridge_points`` on a deck: (n_p, 2) positions (x, y) in m on the deck."""
+    concrete = v.is_concrete(points)
+    xp = np if concrete else jnp
+    pts = xp.asarray(points, dtype=float).reshape(-1, 2) if xp.size(xp.asarray(points)) else xp.zeros((0, 2))
+    if concrete and pts.size:
+        stations, lines = (np.asarray(a) for a in grid(deck)[:2])
+        inside = (pts[:, 0] >= 0) & (pts[:, 0] <= float(stations[-1])) & (pts[:, 1] >= lines[0] - 1e-9) \
+            & (pts[:, 1] <= lines[-1] + 1e-9)
+        if not np.all(inside):
+            raise ValueError(f"saveat.bridge_points: on a deck, (x, y) pairs inside [0, {float(stations[-1]):g}] × "
+                             f"[{float(lines[0]):g}, {float(lines[-1]):g}] m, got {pts[~inside].tolist()}")
+    return pts
