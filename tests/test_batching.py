@@ -50,6 +50,7 @@ def test_vmap_in_groups_with_padding_equals_loop(case, monkeypatch):
         _close(batched[i], alone[i])
 
 
+@pytest.mark.slow
 def test_groups_on_cpu_one_group_on_an_accelerator(case, monkeypatch):
     """The batched layout by backend: on CPU a vmap of 40 runs as a map over 3 groups (of 14, the last
     padded); on an accelerator as one."""

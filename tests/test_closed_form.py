@@ -1,11 +1,13 @@
 """Moving force (Frýba) and sprung mass (Yang, Lin & Yau 2004) closed forms."""
 
 import numpy as np
+import pytest
 
 import vbijax as vb
 from closed_form import fryba_deflection, yang_sprung_mass_acceleration
 
 
+@pytest.mark.slow
 def test_moving_force_midspan_deflection_matches_fryba(qc_beam):
     P, v = 1.0e5, 10.0
     res = vb.simulate(qc_beam, vb.MovingForce(P), speed=v, dt=1e-3, integrator=vb.Newmark())

@@ -22,6 +22,7 @@ def _deck(**kw):
                                damping_ratio=0.03, **kw)
 
 
+@pytest.mark.slow
 def test_one_girder_deck_runs_as_the_beam():
     n = 20
     beam = vb.Beam.uniform(L, E, I, M, n, damping_ratio=0.03)
@@ -45,10 +46,11 @@ def test_one_girder_deck_runs_as_the_beam():
         np.testing.assert_allclose(b, a, atol=ROUND_OFF * np.abs(a).max(), err_msg=name)
 
 
+@pytest.mark.slow
 def test_a_modal_bridge_from_the_grillage_reproduces_its_run():
     deck, car = _deck(), vb.FullCar(**FULL)
     points = vb.SaveAt(bridge_points=[(10.0, 0.0), (12.0, -2.5)])
-    direct = vb.simulate(deck, car, speed=12.0, dt=2e-3, lane_offset=0.4, n_modes=None, saveat=points)
+    direct = vb.simulate(deck, car, speed=12.0, dt=2e-3, lane_offset=0.4, saveat=points)  # defaults: every mode
     modal = vb.simulate(deck.to_modal_bridge(), car, speed=12.0, dt=2e-3, lane_offset=0.4, saveat=points)
     for name in ("vehicle_acceleration", "contact_force", "bridge_displacement_at_points"):
         a, b = np.asarray(getattr(direct, name)), np.asarray(getattr(modal, name))
@@ -72,6 +74,7 @@ def test_a_symmetric_car_on_the_centre_line_does_not_roll_and_an_offset_one_does
     assert np.abs(np.asarray(offset.vehicle_acceleration)[:, 2]).max() > 1e-4
 
 
+@pytest.mark.slow
 def test_vmap_over_damage_equals_a_loop_and_its_gradient_is_right():
     deck, car = _deck(), vb.FullCar(**FULL)
     saveat = vb.SaveAt(channels=("vehicle_acceleration",))

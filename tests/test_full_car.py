@@ -52,6 +52,7 @@ def test_modes_are_those_of_the_in_phase_half_car_and_the_roll_system():
     np.testing.assert_allclose(vb.FullCar(**c).natural_frequencies(), expected, rtol=1e-10)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rough", [False, True])
 def test_a_symmetric_full_car_on_a_beam_is_its_half_car_and_does_not_roll(rough):
     beam = vb.Beam.uniform(**HC_BEAM)

@@ -27,6 +27,7 @@ def _deck(**kw):
     return vb.Grillage.uniform(30.0, 5, 2.0, 30, 5e9, 5e8, 4000.0, 500.0, 1e9, 1e8, **args)
 
 
+@pytest.mark.slow
 def test_one_girder_equals_the_beam():
     g, beam = _single_girder(), vb.Beam.uniform(L, EI, 1.0, M, N)
     omega, phi = g.modes()
@@ -82,6 +83,7 @@ def test_cross_beam_grillage_closed_form():
     np.testing.assert_allclose(w, [quarter, d_out, d_mid, d_out, quarter_mid], rtol=1e-11)
 
 
+@pytest.mark.slow
 def test_symmetric_deck_symmetric_response_and_rayleigh_damping():
     g = _deck()
     w = np.asarray(g.static_deflection(11.0, 1.0, 1e5, [11.0, 11.0, 19.0, 19.0], [3.0, -1.0, 1.0, -1.0]))
@@ -97,6 +99,7 @@ def test_symmetric_deck_symmetric_response_and_rayleigh_damping():
     np.testing.assert_allclose((alpha / (2 * omega) + beta * omega / 2)[[0, 2]], 0.02, rtol=rtol)
 
 
+@pytest.mark.slow
 def test_an_unsupported_girder_carried_by_transverse_members_is_stable():
     supports = [vb.DeckSupport.pinned(j, end) for j in (0, 2) for end in ("start", "end")]
     g = vb.Grillage.uniform(12.0, 3, 2.0, 6, 1e9, 1e8, 2000.0, 100.0, 1e9, 1e8, supports=supports)
@@ -106,6 +109,7 @@ def test_an_unsupported_girder_carried_by_transverse_members_is_stable():
     assert w[0] < w[1] < 0
 
 
+@pytest.mark.slow
 def test_damage_lowers_frequencies_and_its_gradient_is_right():
     g = _deck(cross_spacing=6.0)
     f = g.zone_factors(4, 10.0, 12.5, 0.3)
@@ -153,6 +157,7 @@ def test_bad_input_names_the_field(build, message):
         build()
 
 
+@pytest.mark.slow
 def test_constructors_accept_tracers():
     def midspan(ei):
         g = vb.Grillage.uniform(12.0, 2, 2.0, 6, ei, 1e8, 2000.0, 100.0, 1e9, 1e8)

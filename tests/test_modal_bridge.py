@@ -55,6 +55,7 @@ def _deck():
                                damping_ratio=0.02)
 
 
+@pytest.mark.slow
 def test_a_grillage_converts_exactly():
     g = _deck()
     bridge = g.to_modal_bridge()
@@ -71,6 +72,7 @@ def test_a_grillage_converts_exactly():
     assert few.n_modes == 6 and few.shapes.shape == (3 * g.n_nodes, 6)
 
 
+@pytest.mark.slow
 def test_files_round_trip(tmp_path):
     g = _deck()
     bridge = g.to_modal_bridge(8)

@@ -32,6 +32,7 @@ def _cond(beam):
     return float(np.linalg.cond(np.asarray(beam.stiffness_matrix())[np.ix_(free, free)]))
 
 
+@pytest.mark.slow
 def test_residual_is_the_flexibility_of_the_left_out_modes(beam20):
     omega2, phi = beam20._eigen()
     tol = 10 * _cond(beam20) * EPS
@@ -47,6 +48,7 @@ def test_residual_is_the_flexibility_of_the_left_out_modes(beam20):
     assert np.max(np.abs(r_all)) <= tol * float(np.max(np.abs((phi / omega2) @ phi.T)))
 
 
+@pytest.mark.slow
 def test_kept_modes_plus_the_residual_give_the_exact_static_deflection(beam20):
     # w = Φ(x) Ω⁻² Φ(x_a)ᵀ(−P) − R(x, x_a) P equals K⁻¹ of the point load, whatever n.
     omega2, phi = beam20._eigen()
@@ -91,6 +93,7 @@ def test_the_run_carries_the_correction_into_every_displacement(corrected):
                 assert abs(float(res.contact_displacement[i, a] - res.road_elevation[i, a] - w)) <= 1e-12 * scale
 
 
+@pytest.mark.slow
 def test_three_corrected_modes_track_all_modes_where_plain_truncation_does_not(corrected):
     # The correction gives the left-out modes' quasi-static part, what the truncation misses most: on
     # this case it divides the truncation error by 28 (vehicle, tyre forces) and 17 (deflection); what

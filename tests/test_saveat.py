@@ -54,7 +54,8 @@ def test_a_vmap_of_simulate_gives_what_sweep_stores(small_beam, hc_vehicle, run)
     (dict(channels="vehicle_acceleration"), "saveat.channels: must be a tuple of channel names"),
     (dict(channels=("contact_force", "contact_force")), "saveat.channels: channels repeated"),
     (dict(channels=("bridge_velocity",)), "saveat.bridge_points: give positions"),
-    (dict(bridge_points=[[1.0, 2.0, 3.0]]), r"saveat.bridge_points: must be a sequence of positions x \(m\), or of \(x, y\)"),
+    (dict(bridge_points=[[1.0, 2.0, 3.0]]),
+     r"saveat.bridge_points: must be a sequence of positions x \(m\), or of \(x, y\)"),
     (dict(bridge_points=[np.nan]), "saveat.bridge_points: must be finite positions"),
     (dict(acceleration="HHT"), "saveat.acceleration: must be one of"),
 ])

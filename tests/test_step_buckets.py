@@ -44,6 +44,7 @@ def fresh_buckets(monkeypatch):
     monkeypatch.setattr(_step_buckets, "_FIRST", collections.OrderedDict())
 
 
+@pytest.mark.slow
 def test_an_eager_run_on_a_bucket_is_the_run_of_its_own_length(small_beam, fresh_buckets):
     car = vb.HalfCar(**HC_VEHICLE)
     road = vb.iso8608(jax.random.PRNGKey(2), "A", length=small_beam.length + 14.0, start=-7.0)

@@ -77,6 +77,7 @@ def test_hundred_thousand_scenarios_in_bounded_memory_and_read_lazily(tmp_path):
     np.testing.assert_allclose(out["one"], ref, rtol=0, atol=1e-9 * np.abs(ref).max())
 
 
+@pytest.mark.slow
 def test_store_layout_is_plain_zarr_and_xarray(tmp_path):
     import xarray as xr
     import zarr

@@ -19,7 +19,6 @@ from . import _validate as v
 from ._deck_field import deck_weights
 from ._grillage import Grillage
 from ._modal_bridge import ModalBridge
-from ._modal_basis import AUTO_FREQUENCY, AUTO_STEP_PRODUCT
 
 DECKS = (Grillage, ModalBridge)
 
@@ -55,20 +54,17 @@ def modes(deck, n_modes: int | None):
     return omega**2, deck.shapes[:, :n], 2.0 * deck.damping_ratios[:n] * omega
 
 
-def resolve_n_modes(n_modes, deck, dt) -> int | None:
-    """``n_modes`` for a deck: an int in [1, available], ``None`` (all), or ``"auto"``: every mode of a
-    ``ModalBridge`` (its exporter chose them); for a ``Grillage`` those up to
-    ``max(AUTO_FREQUENCY, AUTO_STEP_PRODUCT/dt)``, the beam's rule (``vbijax.auto_n_modes``)."""
+def resolve_n_modes(n_modes, deck) -> int | None:
+    """``n_modes`` for a deck: an int in [1, available], ``None`` or ``"auto"``: every mode (a
+    ``ModalBridge``'s exporter chose them; a ``Grillage`` keeps all while a truncated basis on a deck
+    has no static correction, which the beam's ``"auto"`` relies on)."""
     available = n_available(deck)
     if isinstance(n_modes, str):
         if n_modes != "auto":
             raise ValueError(f"n_modes: must be an int in [1, {available}], None (all modes) or 'auto', "
                              f"got {n_modes!r}")
-        if isinstance(deck, ModalBridge):
-            return None
-        cutoff = max(AUTO_FREQUENCY, AUTO_STEP_PRODUCT / float(dt))
-        n_modes = max(int(np.sum(np.asarray(deck.natural_frequencies()) <= cutoff)), 1)
-    elif n_modes is not None:
+        return None
+    if n_modes is not None:
         v.check_int("n_modes", n_modes, 1)
         if n_modes > available:
             raise ValueError(f"n_modes: must be <= {available} (the deck's modes), got {n_modes}")

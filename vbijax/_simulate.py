@@ -627,10 +627,10 @@ def simulate(
     ``beam``: a ``vb.Beam``, or a 3D deck, ``vb.Grillage`` or
     ``vb.ModalBridge``, on which each wheel runs along y = ``lane_offset``
     (m) + its lateral offset (``Vehicle.lateral``); on a deck
-    ``SaveAt.bridge_points`` are (x, y) pairs, ``n_modes="auto"`` keeps a
-    grillage's modes up to the beam's cutoff and all of a modal bridge's,
-    and the static correction is not available (a truncated basis needs
-    ``static_correction=False``).
+    ``SaveAt.bridge_points`` are (x, y) pairs, and ``n_modes="auto"``
+    keeps every mode: the static correction is not yet available on a deck,
+    so a truncated basis (an int) needs ``static_correction=False``, which
+    drops the left-out modes' quasi-static deflection.
 
     ``vehicle``: a vehicle (with ``speed`` m/s, ``acceleration`` m/s² and
     ``approach_length`` m of rigid road before the bridge; its first axle
@@ -700,7 +700,7 @@ def simulate(
     moving = _vehicles(vehicle, speed, acceleration, approach_length)
     if deck:
         deck_model.check_lanes(beam, moving, lane_offset)
-        n_modes = deck_model.resolve_n_modes(n_modes, beam, dt)
+        n_modes = deck_model.resolve_n_modes(n_modes, beam)
     else:
         n_modes = resolve_n_modes(n_modes, beam, dt)
     if duration is None:
