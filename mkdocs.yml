@@ -13,6 +13,7 @@ nav:
   - Home: index.md
   - Simulations and sweeps: usage.md
   - Damage identification: identification.md
+  - 3D decks: decks.md
   - Theory: theory.md
   - Verification: verification.md
   - Performance: performance.md
