@@ -539,9 +539,8 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
 @partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
                                    "acceleration_output", "static_correction", "channels", "midspan_first"))
 def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=None, lane_offset=0.0, *, integrator,
-         n_steps, n_modes,
-         dtype=None, checkpoint_every=None, acceleration_output="equilibrium", static_correction=False, channels=None,
-         midspan_first=False) -> Result | dict:
+         n_steps, n_modes, dtype=None, checkpoint_every=None, acceleration_output="equilibrium",
+         static_correction=False, channels=None, midspan_first=False) -> Result | dict:
     # lane_offset enters as an argument: the batching and derivative rules of vmap_in_chunks must not
     # close over the caller's traced values.
     def core(beam, moving, road, contact, dt, gravity, undamaged, points, lane_offset):

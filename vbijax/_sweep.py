@@ -301,7 +301,8 @@ def sweep(
     """
     v.require_x64("sweep")
     if not isinstance(beam, Beam):
-        raise ValueError(f"beam: must be a vb.Beam, got {type(beam).__name__}")
+        raise ValueError(f"beam: must be a vb.Beam, got {type(beam).__name__} (a 3D deck runs through vb.simulate "
+                         "and jax.vmap of it; vb.sweep does not take decks yet)")
     if not isinstance(vehicle, Vehicle):
         raise ValueError(f"vehicle: must be a vbijax vehicle, got {type(vehicle).__name__}")
     _check_beam(beam)

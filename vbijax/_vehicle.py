@@ -292,6 +292,11 @@ class QuarterCar(Vehicle):
         return self.as_linear().natural_frequencies()
 
 
+def _validate_car(car) -> None:
+    """Every field of a car model > 0, its dampers (``*_damping``) ≥ 0."""
+    v.validate_fields(car, {f.name: _nonneg if f.name.endswith("_damping") else _pos for f in dataclasses.fields(car)})
+
+
 @_register(static=())
 class HalfCar(Vehicle):
     """Half car (bicycle model, Abuodeh & Redmond's Fig. 8.1): body bounce and pitch, front and rear axles.
@@ -318,11 +323,7 @@ class HalfCar(Vehicle):
     rear_tyre_damping: Float[ArrayLike, ""] = 0.0
 
     def __post_init__(self):
-        checks = {f.name: _pos for f in dataclasses.fields(self)}
-        for name in checks:
-            if name.endswith("_damping"):
-                checks[name] = _nonneg
-        v.validate_fields(self, checks)
+        _validate_car(self)
 
     dof_names = ("bounce", "pitch", "front_axle", "rear_axle")
     n_axles = 2
@@ -393,8 +394,7 @@ class FullCar(Vehicle):
     rear_tyre_damping: Float[ArrayLike, ""] = 0.0
 
     def __post_init__(self):
-        v.validate_fields(self, {f.name: _nonneg if f.name.endswith("_damping") else _pos
-                                 for f in dataclasses.fields(self)})
+        _validate_car(self)
 
     dof_names = ("bounce", "pitch", "roll", "front_left_axle", "front_right_axle", "rear_left_axle",
                  "rear_right_axle")
