@@ -10,6 +10,7 @@ from finite_differences import ROUND_OFF, assert_directional_derivative
 import vbijax as vb
 
 L, E, I, M = 21.3, 200e9, 0.0842, 5600.0
+EPS = np.finfo(float).eps
 FULL = dict(body_mass=12404.0, pitch_inertia=172160.0, roll_inertia=31000.0, front_axle_mass=362.7,
             rear_axle_mass=362.7, front_suspension_stiffness=363906.0, rear_suspension_stiffness=984517.0,
             front_tyre_stiffness=986450.0, rear_tyre_stiffness=2367500.0, front_distance=3.0, rear_distance=3.0,
@@ -50,7 +51,7 @@ def test_one_girder_deck_runs_as_the_beam():
 def test_a_modal_bridge_from_the_grillage_reproduces_its_run():
     deck, car = _deck(), vb.FullCar(**FULL)
     points = vb.SaveAt(bridge_points=[(10.0, 0.0), (12.0, -2.5)])
-    direct = vb.simulate(deck, car, speed=12.0, dt=2e-3, lane_offset=0.4, saveat=points)  # defaults: every mode
+    direct = vb.simulate(deck, car, speed=12.0, dt=2e-3, lane_offset=0.4, n_modes=None, saveat=points)
     modal = vb.simulate(deck.to_modal_bridge(), car, speed=12.0, dt=2e-3, lane_offset=0.4, saveat=points)
     for name in ("vehicle_acceleration", "contact_force", "bridge_displacement_at_points"):
         a, b = np.asarray(getattr(direct, name)), np.asarray(getattr(modal, name))
@@ -81,7 +82,7 @@ def test_vmap_over_damage_equals_a_loop_and_its_gradient_is_right():
 
     def run(factors):
         return vb.simulate(deck.with_stiffness_factors(factors), car, speed=15.0, dt=2e-3, lane_offset=0.5,
-                           n_modes=12, static_correction=False, duration=1.6, saveat=saveat)["vehicle_acceleration"]
+                           n_modes=12, duration=1.6, saveat=saveat)["vehicle_acceleration"]  # with the correction
 
     factors = jnp.stack([jnp.ones(deck.n_members), deck.zone_factors(2, 9.0, 13.0, 0.3),
                          deck.zone_factors(0, 2.0, 6.0, 0.5)])
@@ -98,12 +99,48 @@ def test_vmap_over_damage_equals_a_loop_and_its_gradient_is_right():
     assert_directional_derivative(jax.grad(loss)(base) @ direction, loss, base, direction, h=5e-3)
 
 
+def test_grillage_residual_flexibility_completes_the_kept_modes():
+    from vbijax._deck_model import residual_flexibility
+
+    deck = _deck()
+    omega, phi = deck.modes(10)
+    free = deck.free_dofs
+    k = np.asarray(deck.stiffness_matrix())[np.ix_(free, free)]
+    kept = np.asarray(phi)[free] / np.asarray(omega) ** 2 @ np.asarray(phi)[free].T
+    total = kept + np.asarray(residual_flexibility(deck, phi))[np.ix_(free, free)]
+    inverse = np.linalg.inv(k)
+    # R = K⁻¹P by one solve: exact up to the solve's round-off, cond(K)·eps of K⁻¹.
+    np.testing.assert_allclose(total, inverse, atol=10 * np.linalg.cond(k) * EPS * np.abs(inverse).max())
+
+
+@pytest.mark.slow
+def test_the_static_correction_recovers_a_truncated_grillage():
+    deck, car = _deck(), vb.FullCar(**FULL)
+    kw = dict(speed=12.0, dt=1e-3, lane_offset=0.5,
+              saveat=vb.SaveAt(bridge_points=[(L / 2, 0.0), (L / 4, 2.5), (2.0, -2.5)]))
+    every = vb.simulate(deck, car, n_modes=None, **kw)
+    corrected = vb.simulate(deck, car, n_modes=8, **kw)
+    plain = vb.simulate(deck, car, n_modes=8, static_correction=False, **kw)
+    # The left-out modes respond quasi-statically: the correction leaves only their dynamic part,
+    # O((ω_load/ω_9)²) of their static one (measured: displacements 0.01 % against 0.2-0.5 % of peak).
+    for name, gain in (("bridge_displacement_at_points", 10.0), ("contact_force", 4.0)):
+        ref = np.asarray(getattr(every, name))
+        err = [np.abs(np.asarray(getattr(r, name)) - ref).max(axis=0) for r in (corrected, plain)]
+        assert np.all(err[0] * gain < err[1]), (name, err)
+    assert every.residual_flexibility is None and corrected.residual_flexibility is not None
+
+
 @pytest.mark.parametrize("kwargs, message", [
     (dict(lane_offset=2.0), r"lane_offset: puts wheels at y = \[3.0, 1.0, 3.0, 1.0\] m, off the deck's width"),
     (dict(saveat=vb.SaveAt(bridge_points=[(30.0, 0.0)])), "saveat.bridge_points: on a deck"),
-    (dict(n_modes=5), "static_correction: not available on a deck"),
     (dict(saveat=vb.SaveAt(channels=("midspan_acceleration",))), "midspan_\\* channels are a beam's"),
 ])
 def test_bad_deck_runs_name_the_field(kwargs, message):
     with pytest.raises(ValueError, match=message):
         vb.simulate(_deck(), vb.FullCar(**FULL), speed=12.0, dt=2e-3, **kwargs)
+
+
+def test_a_truncated_modal_bridge_needs_the_correction_off():
+    bridge = _deck().to_modal_bridge(12)
+    with pytest.raises(ValueError, match="static_correction: a ModalBridge has no stiffness matrix"):
+        vb.simulate(bridge, vb.FullCar(**FULL), speed=12.0, dt=2e-3, n_modes=5)

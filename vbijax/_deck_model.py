@@ -7,17 +7,21 @@ points. On a deck a contact point is (x, y): x from the vehicle's motion,
 y = ``lane_offset`` + the wheel's lateral offset (``Vehicle.lateral``), and
 its mode-shape values come from the deck rule (``vbijax._deck_field``). Modal
 damping is ``2 ξ_k ω_k`` per mode: the Rayleigh ``α_R + β_R ω_k²`` of a
-grillage, the given ratios of a modal bridge.
+grillage, the given ratios of a modal bridge. A grillage's truncated basis
+takes the static correction as a beam's does (``vbijax._residual_flexibility``),
+``R(c_a, c_b)`` read through the deck rule on both sides.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import _validate as v
 from ._deck_field import deck_weights
 from ._grillage import Grillage
+from ._modal_basis import AUTO_FREQUENCY, AUTO_STEP_PRODUCT
 from ._modal_bridge import ModalBridge
 
 DECKS = (Grillage, ModalBridge)
@@ -54,32 +58,40 @@ def modes(deck, n_modes: int | None):
     return omega**2, deck.shapes[:, :n], 2.0 * deck.damping_ratios[:n] * omega
 
 
-def resolve_n_modes(n_modes, deck) -> int | None:
-    """``n_modes`` for a deck: an int in [1, available], ``None`` or ``"auto"``: every mode (a
-    ``ModalBridge``'s exporter chose them; a ``Grillage`` keeps all while a truncated basis on a deck
-    has no static correction, which the beam's ``"auto"`` relies on)."""
+def resolve_n_modes(n_modes, deck, dt) -> int | None:
+    """``n_modes`` for a deck: an int in [1, available], ``None`` (all), or ``"auto"``: for a
+    ``Grillage`` every mode up to ``max(AUTO_FREQUENCY, AUTO_STEP_PRODUCT/dt)``, the beam's rule
+    (``vbijax.auto_n_modes``), with the static correction for the rest; every mode of a
+    ``ModalBridge`` (its exporter chose them, and without a stiffness matrix there is no correction)."""
     available = n_available(deck)
     if isinstance(n_modes, str):
         if n_modes != "auto":
             raise ValueError(f"n_modes: must be an int in [1, {available}], None (all modes) or 'auto', "
                              f"got {n_modes!r}")
-        return None
-    if n_modes is not None:
+        if isinstance(deck, ModalBridge):
+            return None
+        if not v.is_concrete((deck, dt)):
+            raise ValueError("n_modes: 'auto' counts the modes of a concrete grillage at a concrete dt; under a "
+                             "trace of its fields give an int (or None for all modes)")
+        cutoff = max(AUTO_FREQUENCY, AUTO_STEP_PRODUCT / float(dt))
+        n_modes = max(int(np.sum(np.asarray(deck.natural_frequencies()) <= cutoff)), 1)
+    elif n_modes is not None:
         v.check_int("n_modes", n_modes, 1)
         if n_modes > available:
             raise ValueError(f"n_modes: must be <= {available} (the deck's modes), got {n_modes}")
     return None if n_modes is None or n_modes >= available else int(n_modes)
 
 
-def check_static_correction(value, n_modes) -> bool:
-    """Decks run without the static correction: refused where it would matter (a truncated basis)."""
+def check_static_correction(value, deck, n_modes) -> bool:
+    """``static_correction`` on a deck: a grillage's from its stiffness; a modal bridge has none, so
+    it is refused there with a truncated basis (where it would matter)."""
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"static_correction: must be True or False, got {value!r}")
-    if value and n_modes is not None:
-        raise ValueError("static_correction: not available on a deck (Grillage, ModalBridge) yet; with a "
-                         "truncated basis pass static_correction=False, which drops the left-out modes' "
+    if value and n_modes is not None and isinstance(deck, ModalBridge):
+        raise ValueError("static_correction: a ModalBridge has no stiffness matrix for the left-out modes' "
+                         "flexibility; with a truncated basis pass static_correction=False, which drops their "
                          "quasi-static deflection, or keep every mode (n_modes=None)")
-    return False
+    return bool(value) and isinstance(deck, Grillage)
 
 
 def contact_rule(deck, x, y):
@@ -117,3 +129,34 @@ def check_points(points, deck):
             raise ValueError(f"saveat.bridge_points: on a deck, (x, y) pairs inside [0, {float(stations[-1]):g}] × "
                              f"[{float(lines[0]):g}, {float(lines[-1]):g}] m, got {pts[~inside].tolist()}")
     return pts
+
+
+def residual_flexibility(deck: Grillage, phi):
+    """A grillage's ``R = K⁻¹ − Φ Ω⁻² Φᵀ`` (m/N) on all DOFs, zero where fixed (``vbijax._residual_flexibility``).
+
+    As ``R = K⁻¹ P`` with ``P = I − M Φ Φᵀ`` on the free DOFs (the kept modes' part of a load removed
+    before the solve, Craig & Kurdila 2006), by one dense Cholesky solve: a grillage couples
+    girders through its transverse members, so its matrices are not block-tridiagonal like a beam's.
+    """
+    free = deck.free_dofs
+    k = deck.stiffness_matrix()[np.ix_(free, free)]
+    m = deck.mass_matrix()[np.ix_(free, free)]
+    p = phi[free]
+    projector = jnp.eye(free.size, dtype=p.dtype) - (m @ p) @ p.T
+    chol = jnp.linalg.cholesky(k)
+    x = jax.scipy.linalg.cho_solve((chol, True), projector)
+    return jnp.zeros((deck.n_dof, deck.n_dof), x.dtype).at[np.ix_(free, free)].set(0.5 * (x + x.T))
+
+
+def residual_at_contacts(residual, index, weight):
+    """``R(c_a, c_b)`` between the step's contact points (m/N): ``Σ_ij w_ai w_bj R[idx_ai, idx_bj]``,
+    (n_axles, n_axles), from the deck rule's ``index``/``weight`` (n_axles, k)."""
+    blocks = residual[index[:, :, None, None], index[None, None, :, :]]  # (m, k, m, k)
+    return jnp.einsum("ai,aibj,bj->ab", weight, blocks, weight)
+
+
+def residual_deflection(residual, point_index, point_weight, index, weight, force):
+    """The left-out modes' quasi-static deflection ``−Σ_a R(p, c_a(t)) P_a(t)`` (m) at the output points:
+    ``(n_t, n_points)`` from the points' rule (n_p, k), the contacts' (n_t, m, k) and the forces (n_t, m)."""
+    rows = jnp.einsum("pi,pid->pd", point_weight, residual[point_index])  # (n_p, n_dof)
+    return -jnp.einsum("pnaj,naj,na->np", rows[:, index], weight, force)

@@ -162,6 +162,8 @@ class CoupledSystem:
         *batch), or ``None`` without the static correction."""
         if self.residual_flexibility is None:
             return None
+        if "index" in drive:
+            return deck_model.residual_at_contacts(self.residual_flexibility, drive["index"], drive["shape"])
         return at_contacts(self.residual_flexibility, drive["element"], drive["shape"])
 
     def solve_forces(self, response: GapResponse, gap0, rate0, guess):
@@ -369,7 +371,9 @@ def build_system(beam: Beam, moving, contact, gravity, n_modes, undamaged=None, 
     """
     if deck_model.is_deck(beam):
         omega2, phi, modal_damping = deck_model.modes(beam, n_modes)
-        residual, n_elements = None, 0
+        truncated = phi.shape[1] < deck_model.n_available(beam)
+        residual = deck_model.residual_flexibility(beam, phi) if static_correction and truncated else None
+        n_elements = 0
     else:
         omega, phi = beam._modes(n_modes, undamaged=undamaged)
         truncated = phi.shape[1] < beam.free_dofs.size
@@ -571,7 +575,11 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=No
         hist = loop(system, stepper, state0, rest, shapes)
         names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())
         t, x, road_elev, residual = _cast((t, x, drive["road"], residual), hist["q"].dtype)
-        if residual is not None:
+        if residual is not None and deck:
+            hist["wp"] = hist["wp"] + deck_model.residual_deflection(
+                residual, *deck_model.contact_rule(beam, points[:, 0], points[:, 1]), drive["index"],
+                _cast(drive["shape"], hist["q"].dtype), hist["p"])
+        elif residual is not None:
             hist["wp"] = hist["wp"] + residual_deflection(residual, points, x, hist["p"], beam.length,
                                                           beam.n_elements)
         result = Result(
@@ -626,10 +634,10 @@ def simulate(
     ``beam``: a ``vb.Beam``, or a 3D deck, ``vb.Grillage`` or
     ``vb.ModalBridge``, on which each wheel runs along y = ``lane_offset``
     (m) + its lateral offset (``Vehicle.lateral``); on a deck
-    ``SaveAt.bridge_points`` are (x, y) pairs, and ``n_modes="auto"``
-    keeps every mode: the static correction is not yet available on a deck,
-    so a truncated basis (an int) needs ``static_correction=False``, which
-    drops the left-out modes' quasi-static deflection.
+    ``SaveAt.bridge_points`` are (x, y) pairs; a grillage takes the static
+    correction as a beam does, a modal bridge (no stiffness matrix) has none,
+    so there ``n_modes="auto"`` keeps every mode and a truncated basis needs
+    ``static_correction=False``.
 
     ``vehicle``: a vehicle (with ``speed`` m/s, ``acceleration`` m/s² and
     ``approach_length`` m of rigid road before the bridge; its first axle
@@ -699,7 +707,7 @@ def simulate(
     moving = _vehicles(vehicle, speed, acceleration, approach_length)
     if deck:
         deck_model.check_lanes(beam, moving, lane_offset)
-        n_modes = deck_model.resolve_n_modes(n_modes, beam)
+        n_modes = deck_model.resolve_n_modes(n_modes, beam, dt)
     else:
         n_modes = resolve_n_modes(n_modes, beam, dt)
     if duration is None:
@@ -723,7 +731,7 @@ def simulate(
             raise ValueError("saveat.channels: midspan_* channels are a beam's; on a deck give (x, y) "
                              "bridge_points and the bridge_* channels")
         points = deck_model.check_points(saveat.bridge_points, beam)
-        static_correction = deck_model.check_static_correction(static_correction, n_modes)
+        static_correction = deck_model.check_static_correction(static_correction, beam, n_modes)
     else:
         points = _check_points(saveat.points(beam.length), beam)
         static_correction = check_static_correction(static_correction, beam)
