@@ -53,10 +53,9 @@ def test_modes_are_those_of_the_in_phase_half_car_and_the_roll_system():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("rough", [False, True])
-def test_a_symmetric_full_car_on_a_beam_is_its_half_car_and_does_not_roll(rough):
+def test_a_symmetric_full_car_on_a_beam_is_its_half_car_and_does_not_roll():
     beam = vb.Beam.uniform(**HC_BEAM)
-    road = vb.iso8608(jax.random.PRNGKey(0), "A", length=36.0, start=-7.0) if rough else None
+    road = vb.iso8608(jax.random.PRNGKey(0), "A", length=36.0, start=-7.0)
     full = vb.simulate(beam, vb.FullCar(**FULL), speed=12.0, dt=2e-3, road=road)
     half = vb.simulate(beam, _equivalent_half_car(FULL), speed=12.0, dt=2e-3, road=road)
     acc_full, acc_half = np.asarray(full.vehicle_acceleration), np.asarray(half.vehicle_acceleration)

@@ -27,7 +27,8 @@ def _orders(beam, alpha, field, **kw):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("alpha", [-1.0 / 3.0, -0.15, 0.0])
+# The ends of HHT's range; an interior α (−0.3) is checked by the equilibrium-acceleration test below.
+@pytest.mark.parametrize("alpha", [-1.0 / 3.0, 0.0])
 @pytest.mark.parametrize("field", ["vehicle_displacement", "modal_displacement", "vehicle_velocity"])
 def test_hht_second_order(qc_beam, alpha, field):
     orders = _orders(qc_beam, alpha, field)
