@@ -144,3 +144,13 @@ def test_a_truncated_modal_bridge_needs_the_correction_off():
     bridge = _deck().to_modal_bridge(12)
     with pytest.raises(ValueError, match="static_correction: a ModalBridge has no stiffness matrix"):
         vb.simulate(bridge, vb.FullCar(**FULL), speed=12.0, dt=2e-3, n_modes=5)
+
+
+def test_auto_basis_under_vmap_over_damage():
+    deck, car = _deck(), vb.FullCar(**FULL)
+    # "auto" counts the undamaged deck's modes, so a vmap over damage keeps one basis.
+    factors = jnp.stack([jnp.ones(deck.n_members), deck.zone_factors(1, 9.0, 13.0, 0.3)])
+    out = jax.vmap(lambda f: vb.simulate(deck.with_stiffness_factors(f), car, speed=15.0, dt=2e-3, duration=0.4,
+                                         saveat=vb.SaveAt(channels=("contact_force",)))["contact_force"])(factors)
+    eager = vb.simulate(deck.with_stiffness_factors(factors[1]), car, speed=15.0, dt=2e-3, duration=0.4)
+    np.testing.assert_allclose(out[1], eager.contact_force, rtol=1e-10)

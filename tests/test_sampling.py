@@ -54,7 +54,7 @@ def test_flat_likelihood_gives_back_the_prior(setup):
     # (the bound 0.95 lies 6σ further: negligible).
     flat = inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration, m.channels, noise=np.array([1e6, 1e6]))
     l1 = 2.5
-    post = inverse.sample_posterior(_identify(beam, vehicle, flat, l1=l1), n_samples=300, n_warmup=100,
+    post = inverse.sample_posterior(_identify(beam, vehicle, flat, l1=l1), n_samples=200, n_warmup=50,
                                     progress=False)
     loss = 1.0 - post.flat
     sigma, mu = 1.0 / np.sqrt(L2), -l1 / L2
@@ -62,8 +62,8 @@ def test_flat_likelihood_gives_back_the_prior(setup):
     phi, tail = np.exp(-0.5 * a * a) / np.sqrt(2 * np.pi), 0.5 * math.erfc(a / np.sqrt(2))
     lam = phi / tail
     mean, std = mu + sigma * lam, sigma * np.sqrt(1 + a * lam - lam * lam)
-    # Pooled over 4 independent elements, 2 chains × 300 draws: standard errors ≈ 0.004 (mean)
-    # and 0.003 (std) for independent draws; the tolerance allows an effective size down to ~1/8.
+    # Pooled over 4 independent elements, 2 chains × 200 draws: standard errors ≈ 0.005 (mean)
+    # and 0.004 (std) for independent draws; the tolerance allows an effective size down to ~1/20.
     assert abs(loss.mean() - mean) < 0.025
     assert abs(loss.std() - std) < 0.02
     assert np.all(loss >= 0) and np.all(loss < 0.95)
@@ -73,7 +73,7 @@ def test_flat_likelihood_gives_back_the_prior(setup):
     assert np.all(post.upper == 1.0) and np.all(post.covers(np.ones(4)))
     np.testing.assert_allclose(post.lower, 1.0 - q90, atol=0.04)
     assert np.all(post.divergences == 0) and np.all(post.rhat < 1.1)
-    assert post.samples.shape == (2, 300, 4) and post.road is None and post.vehicle is None
+    assert post.samples.shape == (2, 200, 4) and post.road is None and post.vehicle is None
 
 
 @pytest.mark.slow

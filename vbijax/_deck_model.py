@@ -14,13 +14,15 @@ takes the static correction as a beam's does (``vbijax._residual_flexibility``),
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import _validate as v
 from ._deck_field import deck_weights
-from ._grillage import Grillage
+from ._grillage import Grillage, undamaged_omega2
 from ._modal_basis import AUTO_FREQUENCY, AUTO_STEP_PRODUCT
 from ._modal_bridge import ModalBridge
 
@@ -70,11 +72,15 @@ def resolve_n_modes(n_modes, deck, dt) -> int | None:
                              f"got {n_modes!r}")
         if isinstance(deck, ModalBridge):
             return None
-        if not v.is_concrete((deck, dt)):
-            raise ValueError("n_modes: 'auto' counts the modes of a concrete grillage at a concrete dt; under a "
-                             "trace of its fields give an int (or None for all modes)")
+        # The undamaged grillage's modes, as for a beam: a vmap over damage keeps one basis size.
+        undamaged = dataclasses.replace(deck, stiffness_factors=np.ones(deck.n_members))
+        if not v.is_concrete((undamaged, dt)):
+            raise ValueError("n_modes: 'auto' counts the modes of a concrete undamaged grillage at a concrete dt; "
+                             "under a trace of its EI, mass, geometry or dt give an int (or None for all modes)")
+        with jax.ensure_compile_time_eval():  # computed now, also inside a caller's jit or vmap
+            omega2 = np.asarray(undamaged_omega2(undamaged))
         cutoff = max(AUTO_FREQUENCY, AUTO_STEP_PRODUCT / float(dt))
-        n_modes = max(int(np.sum(np.asarray(deck.natural_frequencies()) <= cutoff)), 1)
+        n_modes = max(int(np.sum(np.sqrt(np.maximum(omega2, 0.0)) / (2.0 * np.pi) <= cutoff)), 1)
     elif n_modes is not None:
         v.check_int("n_modes", n_modes, 1)
         if n_modes > available:

@@ -339,7 +339,7 @@ class Grillage:
         return omega2, jnp.zeros((self.n_dof, free.size), phi_free.dtype).at[free].set(phi_free)
 
     def _check_stable(self) -> None:
-        omega2 = np.asarray(_undamaged_omega2(self))
+        omega2 = np.asarray(undamaged_omega2(self))
         if omega2[0] > 1e-10 * max(omega2[-1], 1.0):
             return
         held = {s.girder for s in self.supports if s.rigid[0] or float(s.stiffness[0]) > 0.0}
@@ -381,7 +381,7 @@ class Grillage:
 
     def rayleigh_coefficients(self) -> tuple[Float[Array, ""], Float[Array, ""]]:
         """(α_R, β_R) of ``C = α_R M + β_R K`` from ξ at the undamaged modes ``damping_modes``."""
-        omega = jnp.sqrt(_undamaged_omega2(self))
+        omega = jnp.sqrt(undamaged_omega2(self))
         a, b = self.damping_modes
         return rayleigh_coefficients(self.damping_ratio, omega[a - 1], omega[b - 1])
 
@@ -412,7 +412,7 @@ class Grillage:
 
 # One compiled program per grillage layout (its static fields): eager, the assembly would run op by op.
 _eigen_program = jax.jit(lambda g: g._eigen())
-_undamaged_omega2 = jax.jit(lambda g: g._eigen(g.flexural_rigidity)[0])
+undamaged_omega2 = jax.jit(lambda g: g._eigen(g.flexural_rigidity)[0])
 _static_program = jax.jit(lambda g, *args: g._static_deflection(*args))
 _shapes_program = jax.jit(lambda g, x, y: evaluate(g._eigen()[1], *g.weights(x, y)))
 

@@ -1,0 +1,80 @@
+"""Throughput of vbijax on a 3D deck: the issue's 5-girder, 30 m grillage with a full car.
+
+Five girders 2 m apart, 30 elements each, transverse members every 3 m, ξ = 2 %; a full car
+(the verification half car split over two wheels per axle, 2 m track) at 12 m/s in a lane 1 m off
+the centre line, Δt = 1 ms, float64, a batch of damage scenarios (random EI factors in [0.7, 1]
+per member). Prints a Markdown table of crossings/s through ``jax.jit(jax.vmap(vb.simulate))``
+with a given basis (default 30 modes, with the static correction) and with ``n_modes="auto"``,
+and one warm crossing. The road is smooth: two-track roads are not built yet.
+
+Run: ``python benchmarks/deck_throughput.py [--batch 64] [--modes 30] [--repeat 2]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import numpy as np  # noqa: E402
+
+import vbijax as vb  # noqa: E402
+
+FULL_CAR = dict(body_mass=12404.0, pitch_inertia=172160.0, roll_inertia=31000.0, front_axle_mass=362.7,
+                rear_axle_mass=362.7, front_suspension_stiffness=363906.0, rear_suspension_stiffness=984517.0,
+                front_tyre_stiffness=986450.0, rear_tyre_stiffness=2367500.0, front_distance=3.0,
+                rear_distance=3.0, track_width=2.0)
+
+
+def deck():
+    return vb.Grillage.uniform(30.0, 5, 2.0, 30, 5e9, 5e8, 4000.0, 500.0, 1e9, 1e8, cross_spacing=3.0,
+                               damping_ratio=0.02)
+
+
+def best_of(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--batch", type=int, default=64, help="damage scenarios per measurement")
+    ap.add_argument("--modes", type=int, default=30, help="modes of the truncated basis")
+    ap.add_argument("--repeat", type=int, default=2)
+    args = ap.parse_args(argv)
+    g, car = deck(), vb.FullCar(**FULL_CAR)
+    factors = 1.0 - 0.3 * jax.random.uniform(jax.random.PRNGKey(1), (args.batch, g.n_members))
+    saveat = vb.SaveAt(channels=("vehicle_acceleration",))
+
+    def crossing(f, n_modes):
+        return vb.simulate(g.with_stiffness_factors(f), car, speed=12.0, dt=1e-3, lane_offset=1.0, n_modes=n_modes,
+                           saveat=saveat)["vehicle_acceleration"]
+
+    print(f"Machine: {platform.processor() or platform.machine()}, {jax.device_count()} {jax.default_backend()} "
+          f"device(s), jax {jax.__version__}; deck {g.n_members} members, {g.free_dofs.size} modes")
+    print("| basis | crossings/s (vmap, batch {}) | compile s | warm crossing ms |".format(args.batch))
+    print("|---|---|---|---|")
+    for label, n_modes in ((f"{args.modes} modes + static correction", args.modes), ('"auto"', "auto")):
+        batched = jax.jit(jax.vmap(lambda f, n=n_modes: crossing(f, n)))
+        t0 = time.perf_counter()
+        jax.block_until_ready(batched(factors))
+        compile_s = time.perf_counter() - t0
+        rate = args.batch / best_of(lambda: batched(factors), args.repeat)
+        one = jax.jit(lambda f, n=n_modes: crossing(f, n))
+        jax.block_until_ready(one(factors[0]))
+        warm = best_of(lambda: one(factors[0]), args.repeat)
+        print(f"| {label} | {rate:.0f} | {compile_s:.1f} | {1e3 * warm:.1f} |")
+    n_auto = vb.simulate(g, car, speed=12.0, dt=1e-3, lane_offset=1.0).modal_displacement.shape[1]
+    print(f'\n"auto" kept {n_auto} modes; {np.asarray(g.natural_frequencies())[args.modes - 1]:.0f} Hz is mode '
+          f"{args.modes}.")
+
+
+if __name__ == "__main__":
+    main()
