@@ -13,7 +13,9 @@ Run: ``python benchmarks/deck_throughput.py [--batch 64] [--modes 30] [--repeat 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
+import sys
 import time
 
 import jax
@@ -22,6 +24,9 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import vbijax as vb  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(__file__))
+from throughput import best_of  # noqa: E402
 
 FULL_CAR = dict(body_mass=12404.0, pitch_inertia=172160.0, roll_inertia=31000.0, front_axle_mass=362.7,
                 rear_axle_mass=362.7, front_suspension_stiffness=363906.0, rear_suspension_stiffness=984517.0,
@@ -32,15 +37,6 @@ FULL_CAR = dict(body_mass=12404.0, pitch_inertia=172160.0, roll_inertia=31000.0,
 def deck():
     return vb.Grillage.uniform(30.0, 5, 2.0, 30, 5e9, 5e8, 4000.0, 500.0, 1e9, 1e8, cross_spacing=3.0,
                                damping_ratio=0.02)
-
-
-def best_of(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main(argv=None):
