@@ -14,15 +14,13 @@ takes the static correction as a beam's does (``vbijax._residual_flexibility``),
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import _validate as v
-from ._deck_field import deck_weights
-from ._grillage import Grillage, undamaged_omega2
+from ._beam import undamaged_eigen
+from ._grillage import Grillage
 from ._modal_basis import AUTO_FREQUENCY, AUTO_STEP_PRODUCT
 from ._modal_bridge import ModalBridge
 
@@ -34,10 +32,10 @@ def is_deck(bridge) -> bool:
 
 
 def grid(deck):
-    """(stations (n_x,), lines (n_y,), slopes): the deck rule's grid."""
+    """(stations (n_x,), lines (n_y,)): the deck's grid."""
     if isinstance(deck, Grillage):
-        return deck.station_positions, deck.girder_y, True
-    return deck.stations, deck.lines, deck.has_slopes
+        return deck.station_positions, deck.girder_y
+    return deck.stations, deck.lines
 
 
 def length(deck):
@@ -49,11 +47,18 @@ def n_available(deck) -> int:
     return deck.free_dofs.size if isinstance(deck, Grillage) else deck.n_modes
 
 
-def modes(deck, n_modes: int | None):
-    """(ω² (n,), Φ (n_grid, n), modal damping 2ξω (n,)) of the first ``n_modes`` (``None``: all)."""
+def undamaged(deck):
+    """A grillage's undamaged eigenpairs as cached constants (``vbijax._beam.undamaged_eigen``), else ``None``
+    (a modal bridge, or fields that are traced)."""
+    return undamaged_eigen(deck) if isinstance(deck, Grillage) else None
+
+
+def modes(deck, n_modes: int | None, undamaged=None):
+    """(ω² (n,), Φ (n_grid, n), modal damping 2ξω (n,)) of the first ``n_modes`` (``None``: all);
+    ``undamaged``: the grillage's ``undamaged(deck)``, for its Rayleigh fit."""
     if isinstance(deck, Grillage):
         omega, phi = deck.modes(n_modes)
-        alpha, beta = deck.rayleigh_coefficients()
+        alpha, beta = deck._rayleigh_coefficients(undamaged)
         return omega**2, phi, alpha + beta * omega**2
     n = deck.n_modes if n_modes is None else n_modes
     omega = deck.omega[:n]
@@ -73,12 +78,11 @@ def resolve_n_modes(n_modes, deck, dt) -> int | None:
         if isinstance(deck, ModalBridge):
             return None
         # The undamaged grillage's modes, as for a beam: a vmap over damage keeps one basis size.
-        undamaged = dataclasses.replace(deck, stiffness_factors=np.ones(deck.n_members))
-        if not v.is_concrete((undamaged, dt)):
+        eigen = undamaged_eigen(deck)
+        if eigen is None or not v.is_concrete(dt):
             raise ValueError("n_modes: 'auto' counts the modes of a concrete undamaged grillage at a concrete dt; "
                              "under a trace of its EI, mass, geometry or dt give an int (or None for all modes)")
-        with jax.ensure_compile_time_eval():  # computed now, also inside a caller's jit or vmap
-            omega2 = np.asarray(undamaged_omega2(undamaged))
+        omega2 = np.asarray(eigen[0])
         cutoff = max(AUTO_FREQUENCY, AUTO_STEP_PRODUCT / float(dt))
         n_modes = max(int(np.sum(np.sqrt(np.maximum(omega2, 0.0)) / (2.0 * np.pi) <= cutoff)), 1)
     elif n_modes is not None:
@@ -102,15 +106,14 @@ def check_static_correction(value, deck, n_modes) -> bool:
 
 def contact_rule(deck, x, y):
     """The deck rule's (indices, weights) at contact points (x, y) of any shape, zero off the deck in x."""
-    stations, lines, slopes = grid(deck)
-    index, weight = deck_weights(stations, lines, x.reshape(-1), jnp.broadcast_to(y, x.shape).reshape(-1), slopes)
+    index, weight = deck.weights(x.reshape(-1), jnp.broadcast_to(y, x.shape).reshape(-1))
     on = ((x >= 0.0) & (x <= length(deck))).reshape(-1, 1)
     return index.reshape(x.shape + index.shape[-1:]), (weight * on).reshape(x.shape + weight.shape[-1:])
 
 
 def check_lanes(deck, moving, lane_offset) -> None:
     """Every wheel's line across the deck (lane_offset + lateral offsets) on the deck's width."""
-    _, lines, _ = grid(deck)
+    _, lines = grid(deck)
     if not v.is_concrete((lines, lane_offset, [mv.vehicle.lateral() for mv in moving])):
         return
     lo, hi = float(np.asarray(lines)[0]), float(np.asarray(lines)[-1])
@@ -128,7 +131,7 @@ def check_points(points, deck):
     xp = np if concrete else jnp
     pts = xp.asarray(points, dtype=float).reshape(-1, 2) if xp.size(xp.asarray(points)) else xp.zeros((0, 2))
     if concrete and pts.size:
-        stations, lines = (np.asarray(a) for a in grid(deck)[:2])
+        stations, lines = (np.asarray(a) for a in grid(deck))
         inside = (pts[:, 0] >= 0) & (pts[:, 0] <= float(stations[-1])) & (pts[:, 1] >= lines[0] - 1e-9) \
             & (pts[:, 1] <= lines[-1] + 1e-9)
         if not np.all(inside):

@@ -34,6 +34,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import _validate as v
+from ._beam import undamaged_eigen
 from ._deck_field import deck_weights, evaluate, spread
 from ._eigen import mass_normalised_modes, rayleigh_coefficients
 from ._modal_bridge import ModalBridge
@@ -329,7 +330,7 @@ class Grillage:
 
     def mass_matrix(self) -> Float[Array, "n_dof n_dof"]:
         """(n_dof, n_dof) consistent global mass."""
-        return self._assemble(self._member_matrices()[1])
+        return self._assemble(self._member_matrices(self.flexural_rigidity)[1])  # no EI in it: no factors needed
 
     def _eigen(self, flexural_rigidity=None):
         """ω² (n_free,) ascending and mass-normalised Φ on all DOFs (n_dof, n_free), zero rows where fixed."""
@@ -339,7 +340,7 @@ class Grillage:
         return omega2, jnp.zeros((self.n_dof, free.size), phi_free.dtype).at[free].set(phi_free)
 
     def _check_stable(self) -> None:
-        omega2 = np.asarray(undamaged_omega2(self))
+        omega2 = np.asarray(undamaged_eigen(self)[0])  # cached: the first crossing reuses it
         if omega2[0] > 1e-10 * max(omega2[-1], 1.0):
             return
         held = {s.girder for s in self.supports if s.rigid[0] or float(s.stiffness[0]) > 0.0}
@@ -381,7 +382,13 @@ class Grillage:
 
     def rayleigh_coefficients(self) -> tuple[Float[Array, ""], Float[Array, ""]]:
         """(α_R, β_R) of ``C = α_R M + β_R K`` from ξ at the undamaged modes ``damping_modes``."""
-        omega = jnp.sqrt(undamaged_omega2(self))
+        return self._rayleigh_coefficients(undamaged_eigen(self))
+
+    def _rayleigh_coefficients(self, undamaged=None):
+        """``rayleigh_coefficients``; ``undamaged``: ``vbijax._beam.undamaged_eigen`` of this grillage, when
+        at hand (else solved here: its EI, mass or geometry are traced)."""
+        omega2, _ = self._eigen(self.flexural_rigidity) if undamaged is None else undamaged
+        omega = jnp.sqrt(omega2)
         a, b = self.damping_modes
         return rayleigh_coefficients(self.damping_ratio, omega[a - 1], omega[b - 1])
 
@@ -412,7 +419,6 @@ class Grillage:
 
 # One compiled program per grillage layout (its static fields): eager, the assembly would run op by op.
 _eigen_program = jax.jit(lambda g: g._eigen())
-undamaged_omega2 = jax.jit(lambda g: g._eigen(g.flexural_rigidity)[0])
 _static_program = jax.jit(lambda g, *args: g._static_deflection(*args))
 _shapes_program = jax.jit(lambda g, x, y: evaluate(g._eigen()[1], *g.weights(x, y)))
 

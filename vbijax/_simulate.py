@@ -370,7 +370,7 @@ def build_system(beam: Beam, moving, contact, gravity, n_modes, undamaged=None, 
     out (when ``n_modes`` truncates the basis; with all modes it is zero).
     """
     if deck_model.is_deck(beam):
-        omega2, phi, modal_damping = deck_model.modes(beam, n_modes)
+        omega2, phi, modal_damping = deck_model.modes(beam, n_modes, undamaged)
         truncated = phi.shape[1] < deck_model.n_available(beam)
         residual = deck_model.residual_flexibility(beam, phi) if static_correction and truncated else None
         n_elements = 0
@@ -739,7 +739,8 @@ def simulate(
                   acceleration_output=saveat.acceleration, static_correction=static_correction,
                   channels=saveat.channels, midspan_first=saveat.midspan_first)
     gravity = np.float64(gravity) if v.is_concrete(gravity) else gravity
-    dynamic = (beam, moving, road, contact, np.float64(dt), gravity, None if deck else undamaged_eigen(beam), points)
+    undamaged = deck_model.undamaged(beam) if deck else undamaged_eigen(beam)
+    dynamic = (beam, moving, road, contact, np.float64(dt), gravity, undamaged, points)
     # Called eagerly (no caller's trace), a step count other than the first met by this program
     # runs on a bucket's, so that nearby speeds share one compiled program; under a trace, its own.
     eager = is_eager(dynamic)
