@@ -28,16 +28,11 @@ class IdentificationWarning(UserWarning):
     """An identification whose answer the data contradict, or that did not finish (``inverse._diagnostics``)."""
 
 
-def _channel_names(problem, info) -> list:
-    names = problem.vehicles[info.vehicle].dof_names
-    return [names[c] for c in info.channels]
-
-
 def misfit_warnings(problem, chi2_per_channel) -> list:
     """One sentence per pass and channel whose χ²/datum exceeds ``CHI2_LIMIT``."""
     out = []
     for i, (info, chi2) in enumerate(zip(problem.passes, chi2_per_channel)):
-        for name, value in zip(_channel_names(problem, info), np.atleast_1d(chi2)):
+        for name, value in zip(problem.channel_names(info), np.atleast_1d(chi2)):
             if value > CHI2_LIMIT:
                 out.append(f"χ²/datum {value:.3g} > {CHI2_LIMIT:g} on pass {i} ({info.speed:g} m/s) {name}: the "
                            "model does not fit these data to their noise level (model error, a wrong road or "
@@ -45,14 +40,47 @@ def misfit_warnings(problem, chi2_per_channel) -> list:
     return out
 
 
-def diagnose(problem, chi2_per_channel, factors, lower_bound: float, stages: dict) -> list:
+def discrepancy_warnings(problem, chi2_noise) -> list:
+    """One sentence per channel with an estimated model discrepancy (``inverse._discrepancy``).
+
+    ``chi2_noise``: per pass (n_ch,), χ²/datum at the answer against the
+    noise alone. The answer's likelihood includes the discrepancy, so its
+    intervals widen with it; but the model does not explain these data, and
+    the user is told so, with the level, the band and the evidence.
+    """
+    level = problem.discrepancy
+    if level is None or not level.active:
+        return []
+    out = []
+    for ch in level.channels:
+        if not np.any(np.asarray(level.psd[level.channels.index(ch)]) > 0):
+            continue
+        seen = [(i, float(c[problem.channel_names(info).index(ch)]), float(s[problem.channel_names(info).index(ch)]))
+                for i, (info, c, s) in enumerate(zip(problem.passes, chi2_noise, problem.sigmas))
+                if ch in problem.channel_names(info)]
+        worst = max(seen, key=lambda t: t[1])
+        noise = float(np.sqrt(np.mean([t[2] ** 2 for t in seen])))
+        rms = level.rms(ch)
+        lo, hi = level.strongest_band(ch)
+        out.append(f"model error on {ch}: χ²/datum against the noise alone up to {worst[1]:.3g} (pass {worst[0]}); "
+                   f"a model discrepancy of RMS {rms:.3g} ({rms / noise:.3g}× the noise level), strongest at "
+                   f"{lo:.3g}–{hi:.3g} Hz, was estimated and is part of the likelihood: the intervals include it, "
+                   "but the model does not explain these data")
+    return out
+
+
+def diagnose(problem, chi2_per_channel, factors, lower_bound: float, stages: dict, chi2_noise=None) -> list:
     """Every finding about a finished identification, as sentences (module docstring).
 
     ``chi2_per_channel``: per pass (n_ch,); ``factors`` (n_elements,) and the
     parametrisation's ``lower_bound`` f_min; ``stages``: name → ``(converged,
-    iterations, cap)`` of each optimisation stage that ran.
+    iterations, cap)`` of each optimisation stage that ran; ``chi2_noise``
+    per pass (n_ch,) χ²/datum against the noise alone, for a problem with a
+    model discrepancy.
     """
     out = misfit_warnings(problem, chi2_per_channel)
+    if chi2_noise is not None:
+        out += discrepancy_warnings(problem, chi2_noise)
     for name, (converged, iterations, cap) in stages.items():
         if not converged:
             reason = f"at its iteration cap ({cap})" if iterations >= cap else f"after {iterations} iterations"

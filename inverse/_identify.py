@@ -3,7 +3,8 @@
 A composition of public stages, each usable on its own:
 ``build_problem`` (inputs checked, records on the model grid, weights and
 priors) → ``calibrate`` (vehicle and road unknowns, bridge held healthy) →
-``fit`` (every start at once) → ``refit_zones`` (the zones' losses without
+``fit`` (every start at once) → ``fit_discrepancy`` (the model error the
+noise does not explain, estimated and added to the likelihood) → ``refit_zones`` (the zones' losses without
 the sparsity prior's shrinkage) → ``laplace`` (the Gauss–Newton posterior)
 → ``summarise`` (χ², diagnostics, the ``Identification``).
 """
@@ -19,6 +20,8 @@ from ._loss import Misfit
 from ._optimise import Optimiser
 from ._parametrisation import DamageBasis, Regularisation
 from ._decision import check_threshold
+from ._discrepancy import Discrepancy
+from ._model_error import fit_discrepancy
 from ._problem import ModelSettings, build_problem, checked
 from ._result import Identification
 from ._summary import summarise
@@ -46,6 +49,7 @@ def identify(
     model: ModelSettings | None = None,
     misfit: Misfit | None = None,
     optimiser: Optimiser | None = None,
+    discrepancy: Discrepancy | None = Discrepancy(),
     threshold: float = 0.05,
     level: float | None = 0.9,
     calibrate: bool = True,
@@ -63,7 +67,9 @@ def identify(
     field and its bounds), ``regularisation``, ``vehicle_estimate``,
     ``model`` (``inverse.ModelSettings``: model step, modes, integrator,
     contact), ``misfit`` and ``optimiser`` (``inverse.Optimiser``, with the
-    number of starts). ``threshold``: EI loss that defines a zone (for the
+    number of starts), ``discrepancy`` (``inverse.Discrepancy``: the model
+    discrepancy estimated where the noise does not explain the residuals;
+    ``None`` for a likelihood of the noise alone). ``threshold``: EI loss that defines a zone (for the
     refit and ``Identification.zones``). ``level``: level of the Laplace
     intervals, ``None`` for none. ``calibrate``: with vehicle or road
     unknowns, fit them alone first (``inverse.calibrate``). ``refit``: refit
@@ -84,6 +90,8 @@ def identify(
         start = stages.calibrate(problem, optimiser, progress=progress)
         done.append(start)
     result = stages.fit(problem, optimiser, start=start, progress=progress)
+    if discrepancy is not None:
+        problem, result = fit_discrepancy(problem, result, discrepancy, progress=progress)
     if refit:
         problem, result = stages.refit_zones(problem, result, threshold, progress=progress)
     done.append(result)

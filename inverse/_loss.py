@@ -33,6 +33,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 import vbijax as vb
 
+from ._discrepancy import DiscrepancyLevel, coefficient_frequencies
 from ._observation import observe
 from ._parametrisation import DamageBasis, Regularisation
 from ._residual import one_sided_weights
@@ -106,7 +107,7 @@ class PassInfo(NamedTuple):
 @partial(
     jax.tree_util.register_dataclass,
     data_fields=["beam", "vehicles", "road", "records", "sigmas", "basis", "vehicle_nominal", "road_stations",
-                 "sparsity"],
+                 "sparsity", "discrepancy"],
     meta_fields=["passes", "groups", "misfit", "regularisation", "vehicle_estimate", "road_estimate", "dt",
                  "n_modes", "integrator", "contact", "noise_known"],
 )
@@ -123,7 +124,9 @@ class Problem:
     ``sparsity`` (n_elements,) the ``l1`` weights of the regularisation per
     element (``None``: its own), a leaf so that a refit changes them without
     recompiling; ``noise_known`` per pass, whether its noise levels were
-    given (not estimated from the record; empty: none given). Static:
+    given (not estimated from the record; empty: none given);
+    ``discrepancy``: an ``inverse.DiscrepancyLevel`` (its PSDs are leaves)
+    or ``None``, see ``residual_blocks``. Static:
     ``passes`` (``PassInfo``), ``groups`` (passes simulated together,
     see ``simulate``), ``misfit``, ``regularisation``, the estimate specs,
     model ``dt`` (s), ``n_modes``, integrator and contact law.
@@ -149,6 +152,7 @@ class Problem:
     contact: vb.ContactLaw
     sparsity: Float[ArrayLike, " n_elements"] | None = None
     noise_known: tuple[bool, ...] = ()
+    discrepancy: DiscrepancyLevel | None = None
 
     # --------------------------------------------------------- unknowns
     def natural_from_free(self, params: dict) -> dict:
@@ -214,10 +218,32 @@ class Problem:
                 out[i] = observe(acc[j][:, np.asarray(info.channels)], info.taps, info.stride, info.n)
         return tuple(out)
 
+    def channel_names(self, info: PassInfo) -> list[str]:
+        """The DOF names of a pass's recorded channels."""
+        names = self.vehicles[info.vehicle].dof_names
+        return [names[c] for c in info.channels]
+
     def residual_blocks(self, nat: dict) -> tuple[Float[Array, "_m _n_ch"], ...]:
-        """Weighted residuals per pass in the misfit's domain: tuple of (m_i, n_ch_i)."""
-        return tuple(self.misfit.transform((model - rec) / sig, self.dt * info.stride)
-                     for model, rec, sig, info in zip(self.simulate(nat), self.records, self.sigmas, self.passes))
+        """Weighted residuals per pass in the misfit's domain: tuple of (m_i, n_ch_i).
+
+        With a ``discrepancy`` the residuals are taken to the orthonormal DFT
+        basis (over the misfit's band; all of it for a time-domain misfit, the
+        same χ² by Parseval) and each coefficient is whitened by
+        ``√(σ² + D(f)·f_s/2)`` instead of ``σ`` (``inverse._discrepancy``).
+        """
+        out = []
+        for model, rec, sig, info in zip(self.simulate(nat), self.records, self.sigmas, self.passes):
+            dt = self.dt * info.stride
+            if self.discrepancy is None:
+                out.append(self.misfit.transform((model - rec) / sig, dt))
+                continue
+            spectral = Misfit("frequency", self.misfit.band)
+            f = coefficient_frequencies(spectral, info.n, dt)
+            var = jnp.stack([self.discrepancy.variance(name, f, 1.0 / dt) for name in self.channel_names(info)],
+                            axis=1)
+            sig = jnp.asarray(sig)
+            out.append(spectral.transform((model - rec) / sig, dt) * jax.lax.rsqrt(1.0 + var / sig**2))
+        return tuple(out)
 
     def penalty(self, nat: dict) -> Float[Array, ""]:
         """Regularisation and priors (scalar), in units of ½χ²."""

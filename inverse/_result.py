@@ -15,6 +15,7 @@ from ._decision import ZONE_LENGTH, check_threshold, exceedance_probability, lap
 from ._grid import ElementGrid
 
 if TYPE_CHECKING:  # for the annotations only: the import order stays as it was
+    from ._discrepancy import DiscrepancyLevel
     from ._loss import Problem
     from ._uncertainty import Posterior
 
@@ -63,7 +64,10 @@ class Identification(ElementGrid):
     ``road_std`` (n_road,) m for an estimated one; ``noise``: per pass the
     noise levels (n_ch,) behind the intervals; ``chi2_per_datum`` per pass
     and ``chi2_per_channel`` per pass (n_ch,) at the optimum with the initial
-    noise levels; ``warnings``: what the checks of ``inverse._diagnostics``
+    noise levels (and the model discrepancy, where one was estimated);
+    ``discrepancy``: the estimated ``inverse.DiscrepancyLevel`` or ``None``,
+    and ``chi2_noise_per_channel`` per pass (n_ch,) χ²/datum against the
+    noise alone where it is not ``None``; ``warnings``: what the checks of ``inverse._diagnostics``
     found (each also issued as an ``IdentificationWarning``); ``element_length`` m;
     ``threshold`` the default EI loss for ``zones``; ``converged``
     whether the selected start met the tolerance; ``elapsed`` s wall clock.
@@ -99,6 +103,8 @@ class Identification(ElementGrid):
     problem: Problem | None = None
     chi2_per_channel: tuple[Float[np.ndarray, " _n_ch"], ...] = ()
     warnings: tuple[str, ...] = ()
+    discrepancy: DiscrepancyLevel | None = None
+    chi2_noise_per_channel: tuple[Float[np.ndarray, " _n_ch"], ...] | None = None
 
     @property
     def loss(self) -> Float[np.ndarray, " n_elements"]:

@@ -20,6 +20,7 @@ import vbijax as vb
 from ._diagnostics import IdentificationWarning, diagnose
 from ._fit import Fit
 from ._loss import Problem
+from ._model_error import noise_residuals
 from ._result import Identification
 from ._uncertainty import Posterior
 
@@ -50,6 +51,11 @@ def _road(problem: Problem, nat: dict, posterior: Posterior | None):
         return road, None
     a = np.asarray(jax.jacfwd(spec.elevation)(jnp.asarray(nat["road"])))
     return road, np.sqrt(np.clip(np.diag(a @ posterior.block_covariance("road") @ a.T), 0.0, None))
+
+
+def _chi2_noise_alone(problem: Problem, nat: dict) -> tuple:
+    """Per pass (n_ch,): χ²/datum at ``nat`` with the noise levels alone (no discrepancy)."""
+    return tuple(np.mean(np.asarray(b) ** 2, axis=0) for b in noise_residuals(problem, nat))
 
 
 def _stage_status(fits: Sequence[Fit]) -> dict:
@@ -85,7 +91,8 @@ def summarise(problem: Problem, fits: Fit | Sequence[Fit], posterior: Posterior 
     else:
         noise = sigmas
         chi2 = tuple(np.mean(np.asarray(b) ** 2, axis=0) for b in problem.residual_blocks(nat))
-    findings = diagnose(problem, chi2, factors, float(problem.basis.lower), _stage_status(fits))
+    chi2_noise = None if problem.discrepancy is None else _chi2_noise_alone(problem, nat)
+    findings = diagnose(problem, chi2, factors, float(problem.basis.lower), _stage_status(fits), chi2_noise)
     for finding in findings:
         warnings.warn(finding, IdentificationWarning, stacklevel=3)
     vehicles, estimates = _vehicle_estimates(problem, nat, posterior)
@@ -103,4 +110,5 @@ def summarise(problem: Problem, fits: Fit | Sequence[Fit], posterior: Posterior 
         warnings=tuple(findings), element_length=float(problem.beam.length) / problem.beam.n_elements,
         threshold=threshold, converged=answer.converged, n_iterations=answer.n_iterations, elapsed=elapsed,
         params=jax.tree_util.tree_map(np.asarray, nat), posterior=posterior, problem=problem,
+        discrepancy=problem.discrepancy, chi2_noise_per_channel=chi2_noise,
     )

@@ -17,8 +17,10 @@ SMALL_BEAM = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, dampin
 
 
 def _problem():
-    return types.SimpleNamespace(passes=(PassInfo(10.0, 0, (0, 1), 100, 3.0), PassInfo(12.0, 0, (0, 2), 100, 2.5)),
-                                 vehicles=(vb.HalfCar(**HC_VEHICLE),))
+    ns = types.SimpleNamespace(passes=(PassInfo(10.0, 0, (0, 1), 100, 3.0), PassInfo(12.0, 0, (0, 2), 100, 2.5)),
+                               vehicles=(vb.HalfCar(**HC_VEHICLE),), discrepancy=None)
+    ns.channel_names = lambda info: inverse.Problem.channel_names(ns, info)
+    return ns
 
 
 def test_each_finding_is_named():
@@ -46,9 +48,13 @@ def test_a_rough_road_the_model_does_not_know_is_reported_not_silently_fitted():
     m = inverse.synthetic_measurement(beam, car, 15.0, 2e-3, road=road, noise=0.0, n_modes=8)
     noisy = inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration + 0.01 * np.asarray(
         jax.random.normal(jax.random.PRNGKey(6), m.vehicle_acceleration.shape)), m.channels, noise=[0.01, 0.003])
-    with pytest.warns(inverse.IdentificationWarning, match=r"χ²/datum .* on pass 0 \(15 m/s\) bounce"):
+    # The model discrepancy (the default) takes the road-excited misfit into the likelihood, and the
+    # answer names it: the channel, its χ² against the noise alone and the discrepancy's level. (Without
+    # it, discrepancy=None, the χ² warning of test_each_finding_is_named is what reports the misfit.)
+    with pytest.warns(inverse.IdentificationWarning, match=r"model error on bounce: χ²/datum against the noise"):
         result = inverse.identify(beam, car, [noisy], model=inverse.ModelSettings(dt=2e-3, n_modes=8),
                                   optimiser=inverse.Optimiser(max_iter=5, n_starts=1), refit=False, level=None,
                                   progress=False)
-    assert any("bounce" in w for w in result.warnings) and max(result.chi2_per_channel[0]) > CHI2_LIMIT
+    assert result.discrepancy is not None and result.discrepancy.rms("bounce") > 0.01
     assert result.chi2_per_datum[0] == pytest.approx(float(np.mean(result.chi2_per_channel[0])))
+    assert max(result.chi2_noise_per_channel[0]) > CHI2_LIMIT and max(result.chi2_per_channel[0]) < 1.5

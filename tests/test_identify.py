@@ -71,6 +71,9 @@ def test_identify_is_the_composition_of_the_public_stages(small_beam, mass_off):
     problem = inverse.build_problem(small_beam, nominal, data, vehicle_estimate=ESTIMATE, model=MODEL)
     cal = inverse.calibrate(problem, OPTIMISER, progress=False)
     first = inverse.fit(problem, OPTIMISER, start=cal, progress=False)
+    # Same model as the data's: the noise explains the residuals, and the discrepancy stage changes nothing.
+    same_problem, same_fit = inverse.fit_discrepancy(problem, first, progress=False)
+    assert same_problem is problem and same_fit is first
     refit_problem, refit = inverse.refit_zones(problem, first, 0.05, progress=False)
     posterior = inverse.laplace(refit_problem, refit_problem.natural_from_free(refit.free))
     by_hand = inverse.summarise(refit_problem, [cal, refit], posterior)

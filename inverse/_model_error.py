@@ -1,0 +1,90 @@
+"""The model-discrepancy stage of an identification: estimate the level, continue the fit, repeat.
+
+Between ``fit`` and ``refit_zones``: at the fit's answer the residuals give
+the discrepancy level (``inverse._discrepancy``, empirical Bayes); the fit
+then goes on from its optimum with the misfit whitened by noise and
+discrepancy together, and the level is estimated again at the new answer,
+``Discrepancy.rounds`` times. Where the noise explains the residuals nothing
+changes: the problem keeps ``discrepancy=None`` and the fit is returned as
+it is. The first estimate is made only where the fit's overall χ²/datum
+exceeds 1 by more than ``Discrepancy.significance`` standard deviations of a
+χ² mean (read from the fit's objective, without a simulation).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import numpy as np
+
+from ._discrepancy import Discrepancy, DiscrepancyLevel, coefficient_frequencies, estimate_level
+from ._fit import Fit, _best_start
+from ._loss import Misfit, Problem, objective
+from ._optimise import minimise
+from ._problem import checked
+
+
+@jax.jit
+def noise_residuals(problem: Problem, nat: dict):
+    """Residual blocks at ``nat`` whitened by the noise alone (any discrepancy set aside), per pass."""
+    return dataclasses.replace(problem, discrepancy=None).residual_blocks(nat)
+
+
+def estimate_discrepancy(problem: Problem, nat: dict, settings: Discrepancy | None = None) -> DiscrepancyLevel:
+    """The discrepancy level per channel at the natural unknowns ``nat`` (one simulation of every pass).
+
+    Residuals are taken over the misfit's band (all frequencies for a
+    time-domain misfit) in the orthonormal DFT basis, in the channels' units.
+    """
+    settings = checked("discrepancy", settings, Discrepancy, Discrepancy())
+    spectral = Misfit("frequency", problem.misfit.band)
+    names, residuals, freqs, rates = [], [], [], []
+    for block, sig, info in zip(noise_residuals(problem, nat), problem.sigmas, problem.passes):
+        dt = problem.dt * info.stride
+        r = np.asarray(block) * np.asarray(sig)
+        if problem.misfit.domain == "time":
+            r = np.asarray(spectral.transform(r, dt))
+        names.append(problem.channel_names(info))
+        residuals.append(r)
+        freqs.append(coefficient_frequencies(spectral, info.n, dt))
+        rates.append(1.0 / dt)
+    return estimate_level(names, residuals, [np.asarray(s) for s in problem.sigmas], freqs, rates, settings)
+
+
+def _fits_the_noise(problem: Problem, result: Fit, settings: Discrepancy) -> bool:
+    """Whether the fit's whole χ²/datum lies within ``significance`` standard deviations (√(2/N)) of 1.
+
+    χ² is read from the fit's objective less the penalty at its answer: no
+    simulation, so a model that fits its data costs nothing more.
+    """
+    nat = problem.natural_from_free(result.free)
+    chi2 = 2.0 * (result.value - float(problem.penalty(nat)))
+    n = sum(problem.misfit.transform(np.zeros((info.n, len(info.channels))), problem.dt * info.stride).size
+            for info in problem.passes)
+    return chi2 / n <= 1.0 + settings.significance * np.sqrt(2.0 / n)
+
+
+def fit_discrepancy(problem: Problem, result: Fit, settings: Discrepancy | None = None, *,
+                    progress: bool = True) -> tuple[Problem, Fit]:
+    """Estimate the model discrepancy at ``result`` and continue the fit with it: ``(problem, fit)``.
+
+    Each of ``settings.rounds`` rounds re-estimates the level at the current
+    answer and, when it is non-zero, goes on from every start's optimum with
+    the same preconditioner (the first round compiles the step anew: the
+    problem gains its discrepancy leaves). Returns ``(problem, result)``
+    unchanged when the noise explains the residuals.
+    """
+    settings = checked("discrepancy", settings, Discrepancy, Discrepancy())
+    if problem.discrepancy is None and _fits_the_noise(problem, result, settings):
+        return problem, result
+    for _ in range(settings.rounds):
+        level = estimate_discrepancy(problem, problem.natural_from_free(result.free), settings)
+        if not level.active and problem.discrepancy is None:
+            break
+        problem = dataclasses.replace(problem, discrepancy=level)
+        trace = minimise(objective, problem, result.trace.params, result.optimiser,
+                         precondition=result.precondition, progress=progress, desc="discrepancy")
+        result = Fit("discrepancy", trace, _best_start(trace), result.optimiser, result.precondition,
+                     previous=result)
+    return problem, result
