@@ -75,3 +75,7 @@ from ._modal_bridge import ModalBridge  # noqa: E402
 from ._modal_bridge_file import read_modal_bridge  # noqa: E402
 
 __all__ += ["DeckSupport", "Grillage", "ModalBridge", "read_modal_bridge"]
+
+from ._section_forces import bending_moment, shear_force  # noqa: E402
+
+__all__ += ["bending_moment", "shear_force"]

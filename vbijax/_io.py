@@ -33,8 +33,8 @@ FORMAT_VERSION_LIMIT = 2**31
 _STATIC = ("n_elements", "dof_names")
 POINT_ARRAYS = ("points", "bridge_displacement_at_points", "bridge_velocity_at_points",
                 "bridge_acceleration_at_points")
-#: Result arrays present only in some runs (the static correction's), saved when present.
-OPTIONAL_ARRAYS = ("residual_flexibility",)
+#: Result arrays present only in some runs (the static correction's, the section forces), saved when present.
+OPTIONAL_ARRAYS = ("residual_flexibility", "sections", "bending_moment", "shear_force")
 
 
 class ResultFileError(ValueError):
@@ -245,6 +245,10 @@ def _shapes(meta, arrays) -> dict:
               "mode_shapes": (n_dof, n_m), "contact_residual": (n_t,)}
     if "residual_flexibility" in arrays:
         shapes["residual_flexibility"] = (n_dof, n_dof)
+    if "sections" in arrays:
+        n_s = arrays["sections"].shape[0] if arrays["sections"].ndim == 1 else -1
+        shapes["sections"] = (n_s,)
+        shapes.update({name: (n_t, n_s) for name in ("bending_moment", "shear_force") if name in arrays})
     for name in ("axle_position", "contact_force", "contact_displacement", "road_elevation"):
         shapes[name] = (n_t, n_a)
     for name in ("vehicle_displacement", "vehicle_velocity", "vehicle_acceleration"):

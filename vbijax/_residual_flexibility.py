@@ -101,7 +101,15 @@ def residual_deflection(residual: Float[Array, "n_dof n_dof"], points: Float[Arr
     ``axle_position`` (m) and ``force`` (N, compression positive, static
     part included) as ``Result`` holds them; axles off the span load nothing.
     """
-    at_points = interpolate(residual, points, length, n_elements)  # (n_p, n_dof)
+    return residual_response(interpolate(residual, points, length, n_elements), axle_position, force, length,
+                             n_elements)
+
+
+def residual_response(at_points: Float[Array, "n_p n_dof"], axle_position: Float[Array, "n_t n_axles"],
+                      force: Float[Array, "n_t n_axles"], length: Float[Array, ""], n_elements: int
+                      ) -> Float[Array, "n_t n_p"]:
+    """``−Σ_a r(x_a(t)) P_a(t)`` for rows ``at_points`` of any linear output of the left-out modes'
+    flexibility (a deflection, a bending moment: ``(n_p, n_dof)``, per unit nodal load)."""
     elem, xi = locate(axle_position, length, n_elements)
     on = (axle_position >= 0.0) & (axle_position <= length)
     shape = hermite(xi, length / n_elements) * on[..., None]  # (n_t, m, 4)

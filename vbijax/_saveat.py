@@ -29,6 +29,8 @@ CHANNELS = {
     "bridge_acceleration": "(n_points,) m/s² at bridge_points",
     "bridge_velocity": "(n_points,) m/s at bridge_points",
     "bridge_displacement": "(n_points,) m at bridge_points",
+    "bending_moment": "(n_sections,) N·m at sections, sagging positive",
+    "shear_force": "(n_sections,) N at sections, V = dM/dx",
 }
 
 #: What ``SaveAt.acceleration`` may be (see ``vbijax.simulate``).
@@ -60,6 +62,7 @@ class SaveAt:
     channels: tuple[str, ...] | None = None
     bridge_points: Float[ArrayLike, " n_points"] = ()
     acceleration: str = "equilibrium"
+    sections: Float[ArrayLike, " n_sections"] = ()
 
     def __post_init__(self):
         if self.acceleration not in ACCELERATIONS:
@@ -79,6 +82,15 @@ class SaveAt:
             points = tuple(float(x) for x in np.atleast_1d(pts)) if pts.ndim < 2 else \
                 tuple((float(x), float(y)) for x, y in pts)
             object.__setattr__(self, "bridge_points", points)
+        if v.is_concrete(self.sections):
+            sec = np.atleast_1d(np.asarray(self.sections, dtype=float))
+            if sec.ndim != 1 or not np.all(np.isfinite(sec)):
+                raise ValueError("saveat.sections: must be a sequence of finite stations x (m), got "
+                                 f"{np.asarray(self.sections).tolist()!r}")
+            object.__setattr__(self, "sections", tuple(float(x) for x in sec))
+        if self.channels is not None and {"bending_moment", "shear_force"} & set(self.channels) \
+                and np.shape(self.sections) in ((0,), ()):
+            raise ValueError("saveat.sections: give stations (m) for the bending_moment and shear_force channels")
         if self.channels is not None and any(c.startswith("bridge_") for c in self.channels) \
                 and np.shape(self.bridge_points)[-1:] in ((0,), ()):
             raise ValueError("saveat.bridge_points: give positions (m) for the bridge_* channels")

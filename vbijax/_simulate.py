@@ -29,9 +29,10 @@ from ._xla_flags import small_loops
 from ._contact import ContactLaw, GapResponse, LinearContact, solve_axle_forces
 from ._integrator import HHT, Integrator, equilibrium_acceleration
 from ._modal_basis import resolve_n_modes
-from ._residual_flexibility import at_contacts, residual_deflection, residual_flexibility
+from ._residual_flexibility import at_contacts, residual_deflection, residual_flexibility, residual_response
 from ._road import Profile
 from ._saveat import SaveAt, select_channels
+from ._section_forces import section_rows
 from ._small import matvec, rpad
 from ._step_buckets import is_eager, run_length, signature, trim_steps
 from ._vehicle import MovingForce, MovingVehicle, Vehicle, exit_time, step_count
@@ -198,7 +199,8 @@ class CoupledSystem:
                  "contact_force", "contact_displacement", "road_elevation", "modal_displacement",
                  "modal_velocity", "modal_acceleration", "modal_stiffness", "mode_shapes", "length", "static_load",
                  "contact_residual", "points", "bridge_displacement_at_points", "bridge_velocity_at_points",
-                 "bridge_acceleration_at_points", "residual_flexibility"],
+                 "bridge_acceleration_at_points", "residual_flexibility", "sections", "bending_moment",
+                 "shear_force"],
     meta_fields=["n_elements", "dof_names"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -224,7 +226,11 @@ class Result:
     when the run used the static correction, else ``None``; displacements
     (at the contacts, at ``points`` and from ``bridge_displacement``)
     include their quasi-static part, velocities and accelerations are the
-    kept modes'.
+    kept modes'. ``sections`` (n_s,) m, the ``SaveAt.sections`` of the run,
+    and ``bending_moment`` (N·m, sagging positive) and ``shear_force``
+    (N, dM/dx) there, (n_t, n_s), computed inside the time loop with the
+    left-out modes' quasi-static part under the static correction
+    (``vbijax._section_forces``; ``None`` without sections).
     """
 
     t: Float[Array, " n_t"]
@@ -250,6 +256,9 @@ class Result:
     bridge_velocity_at_points: Float[Array, "n_t n_points"] | None = None
     bridge_acceleration_at_points: Float[Array, "n_t n_points"] | None = None
     residual_flexibility: Float[Array, "n_dof n_dof"] | None = None
+    sections: Float[Array, " n_sections"] | None = None
+    bending_moment: Float[Array, "n_t n_sections"] | None = None
+    shear_force: Float[Array, "n_t n_sections"] | None = None
 
     def _field(self, modal, x):
         if self.n_elements == 0:
@@ -542,19 +551,26 @@ def integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every=
 
 @partial(jax.jit, static_argnames=("integrator", "n_steps", "n_modes", "dtype", "checkpoint_every",
                                    "acceleration_output", "static_correction", "channels", "midspan_first"))
-def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=None, lane_offset=0.0, *, integrator,
+def _run(beam, moving, road, contact, dt, gravity, undamaged, points, sections, n_valid=None, lane_offset=0.0, *,
+         integrator,
          n_steps, n_modes, dtype=None, checkpoint_every=None, acceleration_output="equilibrium",
          static_correction=False, channels=None, midspan_first=False) -> Result | dict:
     # lane_offset enters as an argument: the batching and derivative rules of vmap_in_chunks must not
     # close over the caller's traced values.
-    def core(beam, moving, road, contact, dt, gravity, undamaged, points, lane_offset):
+    def core(beam, moving, road, contact, dt, gravity, undamaged, points, sections, lane_offset):
         system, stepper, state0, rest, t, x, drive = prepare(
             beam, moving, road, contact, dt, gravity, integrator=integrator, n_steps=n_steps, n_modes=n_modes,
             dtype=dtype, undamaged=undamaged, static_correction=static_correction, n_valid=n_valid,
             lane_offset=lane_offset)
         residual = system.residual_flexibility
         deck = deck_model.is_deck(beam)
-        shapes = _point_shapes(beam, system.mode_shapes, points).astype(state0.bridge.dtype)
+        n_p = points.shape[0]
+        section = section_rows(beam, sections) if sections.shape[0] else None  # (M rows, V rows), (n_s, n_dof)
+        # One matrix of rows for the displacement at points and the section forces: one product per step.
+        shapes = _point_shapes(beam, system.mode_shapes, points)
+        if section is not None:
+            shapes = jnp.concatenate([shapes, section[0] @ system.mode_shapes, section[1] @ system.mode_shapes])
+        shapes = shapes.astype(state0.bridge.dtype)
 
         def loop(system, stepper, state0, rest, shapes, checkpoint_every=checkpoint_every):
             def emit(s):
@@ -563,7 +579,8 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=No
                 s = s if acceleration_output == "algorithmic" else equilibrium_acceleration(system, stepper, s)
                 return {"q": s.q, "qd": s.qd, "qdd": s.qdd, "y": s.y, "yd": s.yd, "ydd": s.ydd, "p": s.p,
                         "gap": s.gap, "residual": s.residual,
-                        "wp": matvec(shapes, s.q), "vp": matvec(shapes, s.qd), "ap": matvec(shapes, s.qdd)}
+                        "wp": matvec(shapes, s.q), "vp": matvec(shapes[:n_p], s.qd),
+                        "ap": matvec(shapes[:n_p], s.qdd)}
 
             return integrate(integrator, system, stepper, state0, rest, emit, checkpoint_every)
 
@@ -575,6 +592,8 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=No
         hist = loop(system, stepper, state0, rest, shapes)
         names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())
         t, x, road_elev, residual = _cast((t, x, drive["road"], residual), hist["q"].dtype)
+        wp, moment, shear = _section_histories(hist, n_p, section, residual, x, beam)
+        hist = {**hist, "wp": wp}
         if residual is not None and deck:
             hist["wp"] = hist["wp"] + deck_model.residual_deflection(
                 residual, *deck_model.contact_rule(beam, points[:, 0], points[:, 1]), drive["index"],
@@ -592,13 +611,30 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, n_valid=No
             static_load=system.static_load, contact_residual=hist["residual"], n_elements=system.n_elements,
             dof_names=names, points=points, bridge_displacement_at_points=hist["wp"],
             bridge_velocity_at_points=hist["vp"], bridge_acceleration_at_points=hist["ap"],
-            residual_flexibility=residual,
+            residual_flexibility=residual, sections=sections if section is not None else None,
+            bending_moment=moment, shear_force=shear,
         )
         return result if channels is None else select_channels(result, channels, midspan_first)
 
     # Under vmap, groups of scenarios one after the other: a group's set-up and loop stay in cache.
     return vmap_in_chunks(core, vmap_group())(beam, moving, road, contact, dt, gravity, undamaged, points,
-                                             lane_offset)
+                                             sections, lane_offset)
+
+
+def _section_histories(hist, n_p, section, residual, x, beam):
+    """``(w at points (n_t, n_p), M, V (n_t, n_s))`` from the loop's rows (the ``n_p`` point rows, then
+    the sections'), M and V with the left-out modes' quasi-static part under the static correction;
+    ``(w, None, None)`` without sections."""
+    if section is None:
+        return hist["wp"], None, None
+    rows = hist["wp"][:, n_p:]
+    n_s = rows.shape[1] // 2
+    moment, shear = rows[:, :n_s], rows[:, n_s:]
+    if residual is not None:
+        m_rows, v_rows = (r.astype(residual.dtype) for r in section)
+        moment = moment + residual_response(m_rows @ residual, x, hist["p"], beam.length, beam.n_elements)
+        shear = shear + residual_response(v_rows @ residual, x, hist["p"], beam.length, beam.n_elements)
+    return hist["wp"][:, :n_p], moment, shear
 
 
 def _point_shapes(bridge, phi, points):
@@ -731,16 +767,21 @@ def simulate(
             raise ValueError("saveat.channels: midspan_* channels are a beam's; on a deck give (x, y) "
                              "bridge_points and the bridge_* channels")
         points = deck_model.check_points(saveat.bridge_points, beam)
+        if np.shape(saveat.sections) not in ((0,), ()):
+            raise ValueError("saveat.sections: section forces are computed on a beam; a deck's girder moments "
+                             "are not an output yet")
+        sections = np.zeros(0)
         static_correction = deck_model.check_static_correction(static_correction, beam, n_modes)
     else:
         points = _check_points(saveat.points(beam.length), beam)
+        sections = _check_points(saveat.sections, beam, "saveat.sections")
         static_correction = check_static_correction(static_correction, beam)
     static = dict(integrator=integrator, n_modes=n_modes, dtype=dtype, checkpoint_every=checkpoint_every,
                   acceleration_output=saveat.acceleration, static_correction=static_correction,
                   channels=saveat.channels, midspan_first=saveat.midspan_first)
     gravity = np.float64(gravity) if v.is_concrete(gravity) else gravity
     undamaged = deck_model.undamaged(beam) if deck else undamaged_eigen(beam)
-    dynamic = (beam, moving, road, contact, np.float64(dt), gravity, undamaged, points)
+    dynamic = (beam, moving, road, contact, np.float64(dt), gravity, undamaged, points, sections)
     # Called eagerly (no caller's trace), a step count other than the first met by this program
     # runs on a bucket's, so that nearby speeds share one compiled program; under a trace, its own.
     eager = is_eager(dynamic)
@@ -773,18 +814,18 @@ def check_static_correction(value, beam: Beam) -> bool:
     return bool(value)
 
 
-def _check_points(points, beam: Beam):
-    """``SaveAt.bridge_points`` as a float array (n_p,), checked to lie on the span where concrete
-    (``SaveAt`` has checked concrete points to be finite)."""
+def _check_points(points, beam: Beam, name: str = "saveat.bridge_points"):
+    """``SaveAt.bridge_points`` (or ``sections``) as a float array (n_p,), checked to lie on the span where
+    concrete (``SaveAt`` has checked concrete points to be finite)."""
     concrete = v.is_concrete(points)
     xp = np if concrete else jnp
     pts = xp.atleast_1d(xp.asarray(points, dtype=float))
     if pts.ndim != 1:
-        raise ValueError(f"saveat.bridge_points: must be a sequence of positions (m), got shape {pts.shape}")
+        raise ValueError(f"{name}: must be a sequence of positions (m), got shape {pts.shape}")
     if concrete:
         L = v.concrete_float(beam.length)
         if L is not None and not np.all((pts >= 0) & (pts <= L)):
-            raise ValueError(f"saveat.bridge_points: must lie in [0, {L:g}] m, got {pts.tolist()}")
+            raise ValueError(f"{name}: must lie in [0, {L:g}] m, got {pts.tolist()}")
     return pts
 
 

@@ -36,7 +36,7 @@ BUCKETS_PER_OCTAVE = 4
 TIME_FIELDS = ("t", "axle_position", "vehicle_displacement", "vehicle_velocity", "vehicle_acceleration",
                "contact_force", "contact_displacement", "road_elevation", "modal_displacement", "modal_velocity",
                "modal_acceleration", "contact_residual", "bridge_displacement_at_points",
-               "bridge_velocity_at_points", "bridge_acceleration_at_points")
+               "bridge_velocity_at_points", "bridge_acceleration_at_points", "bending_moment", "shear_force")
 
 _TOP_LEVEL = get_opaque_trace_state()
 
