@@ -77,5 +77,6 @@ from ._modal_bridge_file import read_modal_bridge  # noqa: E402
 __all__ += ["DeckSupport", "Grillage", "ModalBridge", "read_modal_bridge"]
 
 from ._section_forces import bending_moment, shear_force  # noqa: E402
+from ._two_track import TwoTrackRoad, isotropic_coherence, iso8608_tracks  # noqa: E402
 
-__all__ += ["bending_moment", "shear_force"]
+__all__ += ["bending_moment", "shear_force", "TwoTrackRoad", "isotropic_coherence", "iso8608_tracks"]

@@ -111,6 +111,32 @@ def iso8608(
     ``patch_length`` applies a tyre-patch moving average. Returns a
     ``Profile``.
     """
+    spectrum = harmonics(road_class, length, dx=dx, gd=gd, n0=n0, waviness=waviness, band=band, dn=dn, start=start)
+    theta = jax.random.uniform(key, spectrum.n.shape, minval=0.0, maxval=2.0 * math.pi)
+    profile = Profile(spectrum.s + start, spectrum.synthesise(spectrum.amp, theta))
+    return profile if patch_length is None else profile.moving_average(patch_length)
+
+
+@dataclasses.dataclass(frozen=True)
+class Harmonics:
+    """The spectral method's frequencies ``n`` (cycles/m), amplitudes ``amp`` (m), stations ``s`` (m from
+    the start) and how to sum them (one inverse FFT where ``period`` is not ``None``)."""
+
+    n: Float[Array, " n_freq"]
+    amp: Float[Array, " n_freq"]
+    s: Float[Array, " n_x"]
+    lo: float
+    period: int | None
+
+    def synthesise(self, amp, theta) -> Float[Array, " n_x"]:
+        """``Σ_i amp_i cos(2π n_i s + θ_i)`` at the stations."""
+        if self.period is None:
+            return _harmonic_sum(self.s, self.n, amp, theta)
+        return _harmonic_sum_fft(self.s, self.lo, amp, theta, self.period)
+
+
+def harmonics(road_class, length, *, dx, gd, n0, waviness, band, dn, start) -> Harmonics:
+    """The checked harmonics of an ISO 8608 road (``iso8608``'s arguments, without the key)."""
     if not isinstance(road_class, str) or road_class.upper() not in ISO8608_GD:
         raise ValueError(f"road_class: must be one of A–H, got {road_class!r}")
     v.check_positive("length", length)
@@ -131,13 +157,8 @@ def iso8608(
     gd0 = ISO8608_GD[road_class.upper()] if gd is None else gd
     n = lo + step * jnp.arange(n_freq)
     amp = jnp.sqrt(2.0 * gd0 * (n / n0) ** (-waviness) * step)
-    theta = jax.random.uniform(key, (n_freq,), minval=0.0, maxval=2.0 * math.pi)
-    s = jnp.linspace(0.0, float(length), n_x)
     period = _dft_period(step, float(length) / (n_x - 1), n_x, n_freq)
-    elevation = (_harmonic_sum(s, n, amp, theta) if period is None
-                 else _harmonic_sum_fft(s, float(lo), amp, theta, period))
-    profile = Profile(s + start, elevation)
-    return profile if patch_length is None else profile.moving_average(patch_length)
+    return Harmonics(n, amp, jnp.linspace(0.0, float(length), n_x), float(lo), period)
 
 
 def _dft_period(dn: float, h: float, n_x: int, n_freq: int) -> int | None:

@@ -34,6 +34,7 @@ from ._road import Profile
 from ._saveat import SaveAt, select_channels
 from ._section_forces import section_rows
 from ._small import matvec, rpad
+from ._two_track import TwoTrackRoad
 from ._step_buckets import is_eager, run_length, signature, trim_steps
 from ._vehicle import MovingForce, MovingVehicle, Vehicle, exit_time, step_count
 
@@ -365,6 +366,9 @@ def _drive(beam, moving, road, t, lane_offset=0.0):
     if road is None:
         r = jnp.zeros_like(x)
         rd = jnp.zeros_like(x)
+    elif isinstance(road, TwoTrackRoad):
+        r, slope = road.at(x, jnp.concatenate([mv.vehicle.lateral() for mv in moving]))
+        rd = slope * xdot
     else:
         r = road(x)
         rd = road.slope(x) * xdot
@@ -734,8 +738,9 @@ def simulate(
     contact = _LINEAR if contact is None else contact
     if not isinstance(contact, ContactLaw):
         raise ValueError(f"contact: must be vb.LinearContact or vb.SmoothContact, got {type(contact).__name__}")
-    if road is not None and not isinstance(road, Profile):
-        raise ValueError(f"road: must be a vb.Profile (e.g. from vb.iso8608) or None, got {type(road).__name__}")
+    if road is not None and not isinstance(road, (Profile, TwoTrackRoad)):
+        raise ValueError("road: must be a vb.Profile (e.g. from vb.iso8608), a vb.TwoTrackRoad or None, got "
+                         f"{type(road).__name__}")
     v.check_positive("dt", dt)
     v.check_positive("gravity", gravity)
     if not deck:
