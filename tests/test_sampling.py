@@ -178,9 +178,10 @@ def test_draws_of_the_estimated_road_and_vehicle(setup):
                                            key=jax.random.PRNGKey(6), known_noise=True)
     estimate = inverse.RoadEstimate(spacing=1.0)
     body_mass = inverse.VehicleEstimate(("body_mass",))
+    # Three iterations leave the road unfitted: no model discrepancy stage (not what this test is about).
     result = inverse.identify(beam, vehicle, [record], estimate, vehicle_estimate=body_mass,
                               model=MODEL, optimiser=inverse.Optimiser(max_iter=3, n_starts=1), refit=False,
-                              progress=False)
+                              discrepancy=None, progress=False)
     post = inverse.sample_posterior(result, n_samples=6, n_warmup=0, max_tree_depth=3, progress=False)
     n_road = result.road.x.size
     assert post.road.shape == (2, 6, n_road) and post.vehicle.shape == (2, 6, 1, 1)
