@@ -24,6 +24,7 @@ nav:
       - Half car on a class A road: notebooks/02_half_car_class_a.ipynb
       - A damage sweep: notebooks/03_damage_sweep.ipynb
       - Damage identification: notebooks/04_damage_identification.ipynb
+      - A 3D deck: notebooks/05_3d_deck.ipynb
   - API reference:
       - vbijax: api/vbijax.md
       - inverse: api/inverse.md

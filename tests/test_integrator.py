@@ -7,6 +7,9 @@ import pytest
 
 import vbijax as vb
 
+# One worker runs this file: the convergence studies of several fields share one α's runs and programs.
+pytestmark = pytest.mark.xdist_group("integrator")
+
 DTS = [4e-3, 2e-3, 1e-3]
 DT_REF = 1.25e-4
 

@@ -20,6 +20,9 @@ import vbijax as vb
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from numpy_reference import BEAM, HALF_CAR, simulate_numpy
 
+# One worker runs this file: its module fixture (the NumPy solver's 800 dense steps) is computed once.
+pytestmark = pytest.mark.xdist_group("numpy_reference")
+
 DURATION = 0.8  # s: the front axle enters at 0 s, the rear axle at 0.6 s; both on the damaged span after
 
 

@@ -18,6 +18,9 @@ from conftest import SMALL_BEAM
 import vbijax as vb
 from vbijax._residual_flexibility import residual_deflection, residual_flexibility
 
+# One worker runs this file: its module fixtures (corrected runs) are computed once.
+pytestmark = pytest.mark.xdist_group("residual_flexibility")
+
 EPS = float(np.finfo(np.float64).eps)
 
 
