@@ -77,7 +77,8 @@ def test_wheels_ride_their_own_tracks():
     left, right = np.asarray(tracks.left(x)), np.asarray(tracks.right(x))
     np.testing.assert_allclose(two.road_elevation, np.stack([left[:, 0], right[:, 1], left[:, 2], right[:, 3]], 1),
                                rtol=0, atol=1e-15)
-    assert np.abs(np.asarray(two.vehicle_acceleration)[:, 2]).max() > 0.05 * np.abs(two.vehicle_acceleration[:, 1]).max()
+    acc = np.abs(np.asarray(two.vehicle_acceleration))
+    assert acc[:, 2].max() > 0.05 * acc[:, 1].max()  # roll, against pitch
 
 
 def test_bad_two_track_input_is_refused_by_name():

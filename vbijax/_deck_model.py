@@ -168,4 +168,32 @@ def residual_deflection(residual, point_index, point_weight, index, weight, forc
     """The left-out modes' quasi-static deflection ``−Σ_a R(p, c_a(t)) P_a(t)`` (m) at the output points:
     ``(n_t, n_points)`` from the points' rule (n_p, k), the contacts' (n_t, m, k) and the forces (n_t, m)."""
     rows = jnp.einsum("pi,pid->pd", point_weight, residual[point_index])  # (n_p, n_dof)
+    return residual_response(rows, index, weight, force)
+
+
+def residual_response(rows, index, weight, force):
+    """``−Σ_a r(c_a(t)) P_a(t)`` (n_t, n_p) for rows (n_p, n_dof) of any linear output of R (a deflection,
+    a girder's moment), read through the contacts' rule (n_t, m, k) under the forces (n_t, m)."""
     return -jnp.einsum("pnaj,naj,na->np", rows[:, index], weight, force)
+
+
+def check_sections(sections, deck):
+    """``SaveAt.sections`` on a deck: (n_s, 2) pairs (x, y) m, each y on a girder line of a ``Grillage``."""
+    concrete = v.is_concrete(sections)
+    xp = np if concrete else jnp
+    sec = xp.asarray(sections, dtype=float)
+    if not sec.size:
+        return xp.zeros((0, 2))
+    if not isinstance(deck, Grillage):
+        raise ValueError("saveat.sections: a modal bridge has no member stiffness to give section forces; "
+                         "they need a vb.Grillage (or a vb.Beam)")
+    if sec.ndim != 2 or sec.shape[1] != 2:
+        raise ValueError(f"saveat.sections: on a deck, (x, y) pairs on girder lines, got shape {sec.shape}")
+    if concrete:
+        lines = np.asarray(deck.girder_y)
+        on_line = np.min(np.abs(sec[:, 1:2] - lines[None, :]), axis=1) <= 1e-6
+        inside = (sec[:, 0] >= 0) & (sec[:, 0] <= float(deck.length))
+        if not np.all(on_line & inside):
+            raise ValueError(f"saveat.sections: on a deck, (x, y) with x in [0, {float(deck.length):g}] m and y "
+                             f"on a girder line {lines.tolist()} m, got {sec[~(on_line & inside)].tolist()}")
+    return sec

@@ -48,6 +48,11 @@ class SaveAt:
     [0, L]; on a deck, (x, y) pairs): positions whose deflection, velocity and acceleration are
     computed inside the time loop (``Result.bridge_*_at_points``, the
     ``bridge_*`` channels); may be traced (``vmap``/``grad`` over them).
+    ``sections`` (m, in [0, L]; on a grillage, (x, y) pairs on its girder
+    lines): stations whose bending moment (N·m, sagging positive) and shear
+    force (N, dM/dx; a grillage's: that girder's) are computed inside the
+    time loop (``Result.bending_moment``/``shear_force``, the channels of
+    those names; ``vbijax._section_forces``).
     ``acceleration``: ``"equilibrium"`` (default), the accelerations in
     equilibrium at each output time, ``M⁻¹(F − C v − K u)``, second order in
     Δt; or ``"algorithmic"``, the HHT acceleration variable (what Abaqus
@@ -84,10 +89,11 @@ class SaveAt:
             object.__setattr__(self, "bridge_points", points)
         if v.is_concrete(self.sections):
             sec = np.atleast_1d(np.asarray(self.sections, dtype=float))
-            if sec.ndim != 1 or not np.all(np.isfinite(sec)):
-                raise ValueError("saveat.sections: must be a sequence of finite stations x (m), got "
-                                 f"{np.asarray(self.sections).tolist()!r}")
-            object.__setattr__(self, "sections", tuple(float(x) for x in sec))
+            if not (sec.ndim == 1 or (sec.ndim == 2 and sec.shape[1] == 2)) or not np.all(np.isfinite(sec)):
+                raise ValueError("saveat.sections: must be a sequence of finite stations x (m), or of (x, y) pairs "
+                                 f"on a deck's girder lines, got {np.asarray(self.sections).tolist()!r}")
+            object.__setattr__(self, "sections", tuple(float(x) for x in sec) if sec.ndim == 1 else
+                               tuple((float(x), float(y)) for x, y in sec))
         if self.channels is not None and {"bending_moment", "shear_force"} & set(self.channels) \
                 and np.shape(self.sections) in ((0,), ()):
             raise ValueError("saveat.sections: give stations (m) for the bending_moment and shear_force channels")

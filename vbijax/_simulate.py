@@ -32,7 +32,7 @@ from ._modal_basis import resolve_n_modes
 from ._residual_flexibility import at_contacts, residual_deflection, residual_flexibility, residual_response
 from ._road import Profile
 from ._saveat import SaveAt, select_channels
-from ._section_forces import section_rows
+from ._section_forces import rows_of
 from ._small import matvec, rpad
 from ._two_track import TwoTrackRoad
 from ._step_buckets import is_eager, run_length, signature, trim_steps
@@ -227,7 +227,7 @@ class Result:
     when the run used the static correction, else ``None``; displacements
     (at the contacts, at ``points`` and from ``bridge_displacement``)
     include their quasi-static part, velocities and accelerations are the
-    kept modes'. ``sections`` (n_s,) m, the ``SaveAt.sections`` of the run,
+    kept modes'. ``sections`` (n_s,) m (a grillage's: (n_s, 2) pairs), the ``SaveAt.sections`` of the run,
     and ``bending_moment`` (N·m, sagging positive) and ``shear_force``
     (N, dM/dx) there, (n_t, n_s), computed inside the time loop with the
     left-out modes' quasi-static part under the static correction
@@ -569,7 +569,7 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, sections, 
         residual = system.residual_flexibility
         deck = deck_model.is_deck(beam)
         n_p = points.shape[0]
-        section = section_rows(beam, sections) if sections.shape[0] else None  # (M rows, V rows), (n_s, n_dof)
+        section = rows_of(beam, sections) if sections.shape[0] else None  # (M rows, V rows), (n_s, n_dof)
         # One matrix of rows for the displacement at points and the section forces: one product per step.
         shapes = _point_shapes(beam, system.mode_shapes, points)
         if section is not None:
@@ -596,7 +596,7 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, sections, 
         hist = loop(system, stepper, state0, rest, shapes)
         names = sum((tuple(mv.vehicle.dof_names) for mv in moving), ())
         t, x, road_elev, residual = _cast((t, x, drive["road"], residual), hist["q"].dtype)
-        wp, moment, shear = _section_histories(hist, n_p, section, residual, x, beam)
+        wp, moment, shear = _section_histories(hist, n_p, section, residual, x, beam, drive)
         hist = {**hist, "wp": wp}
         if residual is not None and deck:
             hist["wp"] = hist["wp"] + deck_model.residual_deflection(
@@ -625,7 +625,7 @@ def _run(beam, moving, road, contact, dt, gravity, undamaged, points, sections, 
                                              sections, lane_offset)
 
 
-def _section_histories(hist, n_p, section, residual, x, beam):
+def _section_histories(hist, n_p, section, residual, x, beam, drive):
     """``(w at points (n_t, n_p), M, V (n_t, n_s))`` from the loop's rows (the ``n_p`` point rows, then
     the sections'), M and V with the left-out modes' quasi-static part under the static correction;
     ``(w, None, None)`` without sections."""
@@ -633,12 +633,16 @@ def _section_histories(hist, n_p, section, residual, x, beam):
         return hist["wp"], None, None
     rows = hist["wp"][:, n_p:]
     n_s = rows.shape[1] // 2
-    moment, shear = rows[:, :n_s], rows[:, n_s:]
+    out = [rows[:, :n_s], rows[:, n_s:]]
     if residual is not None:
-        m_rows, v_rows = (r.astype(residual.dtype) for r in section)
-        moment = moment + residual_response(m_rows @ residual, x, hist["p"], beam.length, beam.n_elements)
-        shear = shear + residual_response(v_rows @ residual, x, hist["p"], beam.length, beam.n_elements)
-    return hist["wp"][:, :n_p], moment, shear
+        for k, r in enumerate(section):
+            flex = r.astype(residual.dtype) @ residual  # (n_s, n_dof): the output's row of R
+            if deck_model.is_deck(beam):
+                out[k] = out[k] + deck_model.residual_response(flex, drive["index"],
+                                                               _cast(drive["shape"], residual.dtype), hist["p"])
+            else:
+                out[k] = out[k] + residual_response(flex, x, hist["p"], beam.length, beam.n_elements)
+    return hist["wp"][:, :n_p], out[0], out[1]
 
 
 def _point_shapes(bridge, phi, points):
@@ -772,10 +776,7 @@ def simulate(
             raise ValueError("saveat.channels: midspan_* channels are a beam's; on a deck give (x, y) "
                              "bridge_points and the bridge_* channels")
         points = deck_model.check_points(saveat.bridge_points, beam)
-        if np.shape(saveat.sections) not in ((0,), ()):
-            raise ValueError("saveat.sections: section forces are computed on a beam; a deck's girder moments "
-                             "are not an output yet")
-        sections = np.zeros(0)
+        sections = deck_model.check_sections(saveat.sections, beam)
         static_correction = deck_model.check_static_correction(static_correction, beam, n_modes)
     else:
         points = _check_points(saveat.points(beam.length), beam)
