@@ -14,7 +14,10 @@ the time domain on the smooth road and over 0–8 Hz under a rough road
 * ``vehicle_off``: smooth road, the identification's vehicle masses and
   stiffnesses off by up to ±10 %, estimated jointly;
 * ``coverage``: 20 random zones (location, length 1.5–4 m, loss 10–40 %):
-  how often the 90 % interval holds the true factor.
+  how often the 90 % interval holds the true factor;
+* the campaign cases (``campaign.py``): logger-sampled records of a finer
+  model at a fixed sensor floor, identified with the library's defaults
+  (``campaign_<name>``, ``false_alarms``, ``campaign_coverage``).
 
 A zone is *located* when its ends lie within ±1 m of the true ends; its
 severity is reported both as the run's peak loss and as the mean loss over
@@ -38,6 +41,7 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
+import campaign  # noqa: E402
 import inverse  # noqa: E402
 import vbijax as vb  # noqa: E402
 
@@ -142,6 +146,41 @@ def run_case(name, fine, model, vehicle, zone, road, *, road_estimate=False, veh
     return out
 
 
+def run_campaign(args, fine, model, vehicle, rng) -> dict:
+    """The campaign cases that ``--only`` selects (all by default): ``{"cases", "false_alarms", "coverage"}``."""
+    def wanted(name):
+        return not args.only or name in args.only
+
+    out = {"cases": {}}
+    for j, (name, spec) in enumerate(campaign.CAMPAIGN.items()):
+        if not wanted(f"campaign_{name}") and not (name == "healthy_unknown" and wanted("false_alarms")):
+            continue
+        r, clean = campaign.run_campaign_case(name, spec, fine, model, vehicle, ZONE, tuple(args.speeds), score,
+                                              args.out, jax.random.PRNGKey(300 + j))
+        out["cases"][name] = r
+        if name == "healthy_unknown" and args.false_alarms and wanted("false_alarms"):
+            out["false_alarms"] = campaign.false_alarms(fine, model, vehicle, clean, spec, args.false_alarms, score)
+    if args.campaign_coverage and wanted("campaign_coverage"):
+        out["coverage"] = campaign.coverage(fine, model, vehicle, tuple(args.speeds), args.campaign_coverage, rng)
+    return out
+
+
+def campaign_lines(camp: dict) -> list:
+    lines = ["", *campaign.table(camp["cases"])] if camp["cases"] else []
+    if "false_alarms" in camp:
+        fa = camp["false_alarms"]
+        p = [r["damage_probability"] for r in fa["runs"]]
+        lines.append(f"\nFalse alarms on the healthy bridge (road unknown, all four channels): {fa['alarms']} of "
+                     f"{fa['n']} noise realisations (a zone above the threshold or P(damage > 10 %) ≥ 0.05); "
+                     f"P(damage) {min(p):.3f}–{max(p):.3f}, max loss "
+                     f"{100 * max(r['max_loss'] for r in fa['runs']):.1f} %.")
+    if "coverage" in camp:
+        c = camp["coverage"]
+        lines.append(f"\nCampaign data, 90 % interval coverage over {len(c)} random zones: {100 * np.mean(c):.1f} % "
+                     f"of elements (per case {100 * min(c):.0f}–{100 * max(c):.0f} %).")
+    return lines
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="folder for identify.md and the figures")
@@ -156,6 +195,10 @@ def main(argv=None):
     parser.add_argument("--posterior", type=int, default=0, metavar="N",
                         help="also draw N samples per chain (2 chains, N/2 warm-up steps) from each case's posterior "
                              "with inverse.sample_posterior (needs blackjax)")
+    parser.add_argument("--false-alarms", type=int, default=20, metavar="N",
+                        help="noise realisations of the healthy campaign case for its false-alarm rate")
+    parser.add_argument("--campaign-coverage", type=int, default=20, metavar="N",
+                        help="random zones for the campaign's interval coverage")
     parser.add_argument("--n-modes", default="auto",
                         help="bridge modes of the identification model: auto (default, the library's rule with the "
                              "static correction), a number, or 0 for all")
@@ -200,10 +243,11 @@ def main(argv=None):
                          outdir=None, options=options, speeds=tuple(args.speeds))
             covers.append(r["coverage"])
         results["coverage"] = {"mean": float(np.mean(covers)), "per_case": covers}
+    camp = run_campaign(args, fine, model, vehicle, rng)
     lines = ["| case | reached | located (±1 m) | mean loss in zone | peak loss | max loss elsewhere | χ²/datum "
              "| time (s) |", "|---|---|---|---|---|---|---|---|"]
     for name, r in results.items():
-        if name == "coverage":
+        if name in ("coverage", "campaign"):
             continue
         if "located" in r:
             lines.append(f"| {name} | {'yes' if r['ok'] else 'no'} | {'yes' if r['located'] else 'no'} | "
@@ -232,6 +276,8 @@ def main(argv=None):
     if covers:
         lines.append(f"\n90 % interval coverage over {len(covers)} random zones: {100 * np.mean(covers):.1f} % of "
                      f"elements (per case {min(covers) * 100:.0f}–{max(covers) * 100:.0f} %).")
+    lines += campaign_lines(camp)
+    results["campaign"] = camp
     lines.append(f"\nTotal {time.perf_counter() - t0:.0f} s.")
     text = "\n".join(lines)
     print(text)

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the README gallery (docs/gallery/*.png) from the command line tools.
-# Run from the repository root: bash docs/gallery/make.sh   (about 15 minutes on 2 cores)
+# Run from the repository root: bash docs/gallery/make.sh   (about 20 minutes on 2 cores)
 set -euo pipefail
 out=docs/gallery
 work=$(mktemp -d)
@@ -17,3 +17,6 @@ python benchmarks/identify.py --only damaged --coverage-cases 0 --out "$work/ide
 # The case not reached, with its posterior drawn by NUTS beside the Laplace band (~10 min).
 python benchmarks/identify.py --only road_unknown --coverage-cases 0 --posterior 300 --out "$work/identify"
 cp "$work/identify/identify_damaged.png" "$work/identify/identify_road_unknown.png" "$out/"
+# A campaign case: logger-sampled data of a finer model at a 1 mg floor (~3 min).
+python benchmarks/identify.py --only campaign_given_1khz --coverage-cases 0 --out "$work/identify"
+cp "$work/identify/campaign_given_1khz.png" "$out/"
