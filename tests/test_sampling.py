@@ -9,6 +9,7 @@ highest-density intervals against closed forms; draws of an estimated road
 and vehicle; bad input.
 """
 
+import dataclasses
 import math
 from statistics import NormalDist
 
@@ -54,7 +55,7 @@ def test_flat_likelihood_gives_back_the_prior(setup):
     # (the bound 0.95 lies 6σ further: negligible).
     flat = inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration, m.channels, noise=np.array([1e6, 1e6]))
     l1 = 2.5
-    post = inverse.sample_posterior(_identify(beam, vehicle, flat, l1=l1), n_samples=200, n_warmup=50,
+    post = inverse.sample_posterior(_identify(beam, vehicle, flat, l1=l1), n_samples=150, n_warmup=50,
                                     progress=False)
     loss = 1.0 - post.flat
     sigma, mu = 1.0 / np.sqrt(L2), -l1 / L2
@@ -62,8 +63,9 @@ def test_flat_likelihood_gives_back_the_prior(setup):
     phi, tail = np.exp(-0.5 * a * a) / np.sqrt(2 * np.pi), 0.5 * math.erfc(a / np.sqrt(2))
     lam = phi / tail
     mean, std = mu + sigma * lam, sigma * np.sqrt(1 + a * lam - lam * lam)
-    # Pooled over 4 independent elements, 2 chains × 200 draws: standard errors ≈ 0.005 (mean)
-    # and 0.004 (std) for independent draws; the tolerance allows an effective size down to ~1/20.
+    # Pooled over 4 independent elements, 2 chains × 150 draws: standard errors ≈ 0.0030 (mean)
+    # and 0.0021 (std) for independent draws; the tolerances (0.025, 0.02) are about 2 standard errors
+    # at an effective sample size of 1/20. (The same draw counts as the next test: one compiled sampler.)
     assert abs(loss.mean() - mean) < 0.025
     assert abs(loss.std() - std) < 0.02
     assert np.all(loss >= 0) and np.all(loss < 0.95)
@@ -73,7 +75,7 @@ def test_flat_likelihood_gives_back_the_prior(setup):
     assert np.all(post.upper == 1.0) and np.all(post.covers(np.ones(4)))
     np.testing.assert_allclose(post.lower, 1.0 - q90, atol=0.04)
     assert np.all(post.divergences == 0) and np.all(post.rhat < 1.1)
-    assert post.samples.shape == (2, 200, 4) and post.road is None and post.vehicle is None
+    assert post.samples.shape == (2, 150, 4) and post.road is None and post.vehicle is None
 
 
 @pytest.mark.slow
@@ -88,7 +90,7 @@ def test_informative_data_agree_with_the_laplace_approximation(setup):
     at_optimum = -float(inverse.objective(result.problem, result.problem.free_from_natural(result.params)))
     jac = float(np.sum(np.log(np.cosh(u / (1.0 - result.problem.basis.lower)) ** -2)))
     assert float(inverse.log_density(result.problem, result.params)) == pytest.approx(at_optimum + jac, rel=1e-12)
-    post = inverse.sample_posterior(result, n_samples=300, n_warmup=100, progress=False)
+    post = inverse.sample_posterior(result, n_samples=150, n_warmup=50, progress=False)
     # The damaged element is many standard deviations from the bound: a near-Gaussian
     # posterior, whose mean and spread the Laplace approximation gives to first order.
     j = 1
@@ -178,12 +180,14 @@ def test_draws_of_the_estimated_road_and_vehicle(setup):
                                            key=jax.random.PRNGKey(6), known_noise=True)
     estimate = inverse.RoadEstimate(spacing=1.0)
     body_mass = inverse.VehicleEstimate(("body_mass",))
-    # Three iterations leave the road unfitted: no model discrepancy stage (not what this test is about).
-    result = inverse.identify(beam, vehicle, [record], estimate, vehicle_estimate=body_mass,
-                              model=MODEL, optimiser=inverse.Optimiser(max_iter=3, n_starts=1), refit=False,
-                              discrepancy=None, progress=False)
+    problem = inverse.build_problem(beam, vehicle, [record], estimate, vehicle_estimate=body_mass, model=MODEL)
+    # Without a fit (the draws' shapes and units are the point): from the healthy bridge, the true road
+    # (whitened) and the nominal vehicle, with the Laplace approximation there.
+    nat = {"damage": np.zeros(problem.basis.n_basis), "vehicle": np.zeros((1, 1)),
+           "road": estimate.whiten(np.asarray(road(problem.road_stations)))}
+    result = dataclasses.replace(identification_at(problem), params=nat, posterior=inverse.laplace(problem, nat))
     post = inverse.sample_posterior(result, n_samples=6, n_warmup=0, max_tree_depth=3, progress=False)
-    n_road = result.road.x.size
+    n_road = np.asarray(problem.road_stations).size
     assert post.road.shape == (2, 6, n_road) and post.vehicle.shape == (2, 6, 1, 1)
     # Draws in physical units: elevations (m) of a class A road, a body mass near its nominal value.
     assert np.all(np.abs(post.road) < 0.05)

@@ -9,13 +9,14 @@ BEAM = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, damping_rati
 EPS = np.finfo(float).eps
 
 
-def _static_nodal(beam, node, force):
-    """Nodal displacements (n_dof,) under a downward ``force`` (N) at ``node``: K⁻¹f on the free DOFs."""
-    free = beam.free_dofs
-    k = np.asarray(beam.stiffness_matrix())[np.ix_(free, free)]
-    f = np.zeros(beam.n_dof)
-    f[2 * node] = -force
-    d = np.zeros(beam.n_dof)
+def _static_nodal(bridge, dof, force):
+    """Nodal displacements (n_dof,) under a downward ``force`` (N) on deflection DOF ``dof``: K⁻¹f on the
+    free DOFs, and cond(K)."""
+    free = bridge.free_dofs
+    k = np.asarray(bridge.stiffness_matrix())[np.ix_(free, free)]
+    f = np.zeros(bridge.n_dof)
+    f[dof] = -force
+    d = np.zeros(bridge.n_dof)
     d[free] = np.linalg.solve(k, f[free])
     return d, np.linalg.cond(k)
 
@@ -31,7 +32,7 @@ def test_static_moment_and_shear_of_a_point_load_on_a_simple_span(damaged):
     L, P, node = 21.3, 1.0e5, 7
     a = node * L / 20
     b = L - a
-    d, cond = _static_nodal(beam, node, P)
+    d, cond = _static_nodal(beam, 2 * node, P)
     x = np.array([0.0, 1.7, a - 0.3, a + 0.2, 12.0, 15.99, L])
     moment = np.asarray(vb.bending_moment(beam, d, x))
     shear = np.asarray(vb.shear_force(beam, d, x))
@@ -69,16 +70,16 @@ def test_a_run_carries_the_section_forces_of_its_nodal_displacements(tmp_path):
 
 @pytest.mark.slow
 def test_a_slow_force_gives_the_static_moment_at_every_instant():
-    # A constant force crossing at v = 0.5 m/s: the bridge's response is the static one plus free
+    # A constant force crossing at v = 1 m/s: the bridge's response is the static one plus free
     # vibration of relative size about the speed parameter α = v/(2 f₁ L) (Frýba 1972, §1); with four modes
     # and the static correction (the default) the quasi-static part is exact, so M(x_s, t) = P·G_M(x_s, x_P(t))
     # within 4α of the peak, where four modes without the correction miss the left-out modes' statics.
     beam = vb.Beam.uniform(n_elements=20, **BEAM)
     f1 = float(np.asarray(beam.natural_frequencies())[0])
-    speed, P, L = 0.5, 1.0e5, 21.3
+    speed, P, L = 1.0, 1.0e5, 21.3
     alpha = speed / (2 * f1 * L)
     sections = np.array([5.0, 10.65])
-    res = vb.simulate(beam, vb.MovingForce(P), speed=speed, dt=5e-3, n_modes=4,
+    res = vb.simulate(beam, vb.MovingForce(P), speed=speed, dt=1e-2, n_modes=4,
                       saveat=vb.SaveAt(sections=sections))
     xp = np.asarray(res.axle_position)[:, 0]
     # A load inside a section's own element is exact only at its nodes (first order in l_e there): off it.
@@ -88,8 +89,8 @@ def test_a_slow_force_gives_the_static_moment_at_every_instant():
     exact = P * g
     peak = P * L / 4
     err = np.abs(np.asarray(res.bending_moment) - exact)[on].max()
-    assert err < 4 * alpha * peak, (err / peak, alpha)  # measured 0.0016 of peak, 4α = 0.0078 (0.048 without)
-    plain = vb.simulate(beam, vb.MovingForce(P), speed=speed, dt=5e-3, n_modes=4, static_correction=False,
+    assert err < 4 * alpha * peak, (err / peak, alpha)  # measured 0.0031 of peak, 4α = 0.0156 (0.048 without)
+    plain = vb.simulate(beam, vb.MovingForce(P), speed=speed, dt=1e-2, n_modes=4, static_correction=False,
                         saveat=vb.SaveAt(sections=sections))
     assert np.abs(np.asarray(plain.bending_moment) - exact)[on].max() > 4 * alpha * peak
 
@@ -102,6 +103,9 @@ def test_bad_sections_are_refused_by_name():
         vb.SaveAt(channels=("bending_moment",))
     with pytest.raises(ValueError, match="saveat.sections: must be a sequence of finite"):
         vb.SaveAt(sections=[np.nan])
+    with pytest.raises(ValueError, match="saveat.sections: vb.sweep does not store section forces yet"):
+        vb.sweep(beam, vb.MovingForce(1e4), np.ones((2, 4)), speed=20.0, dt=5e-3,
+                 saveat=vb.SaveAt(channels=("bending_moment",), sections=[10.0]))
 
 
 def _deck():
@@ -118,12 +122,7 @@ def test_girder_moments_of_a_deck_sum_to_the_static_moment():
     deck = deck.with_stiffness_factors(deck.zone_factors(girder=0, start=4.0, end=9.0, loss=0.4))
     L, P = 21.3, 1.0e5
     node = 0 * 11 + 7  # girder 0 (an edge girder), station 7
-    free = deck.free_dofs
-    k = np.asarray(deck.stiffness_matrix())[np.ix_(free, free)]
-    f = np.zeros(deck.n_dof)
-    f[3 * node] = -P
-    d = np.zeros(deck.n_dof)
-    d[free] = np.linalg.solve(k, f[free])
+    d, cond = _static_nodal(deck, 3 * node, P)
     a = 7 * L / 10
     b = L - a
     x = np.array([1.0, 5.3, 12.0, 18.9])
@@ -131,7 +130,7 @@ def test_girder_moments_of_a_deck_sum_to_the_static_moment():
     sections = np.array([(xs, y) for xs in x for y in lines])
     m = np.asarray(vb.bending_moment(deck, d, sections)).reshape(x.size, lines.size)
     v = np.asarray(vb.shear_force(deck, d, sections)).reshape(x.size, lines.size)
-    tol = 10 * np.linalg.cond(k) * EPS
+    tol = 10 * cond * EPS
     np.testing.assert_allclose(m.sum(axis=1), np.where(x <= a, P * b * x / L, P * a * (L - x) / L), rtol=0,
                                atol=tol * P * a * b / L)
     np.testing.assert_allclose(v.sum(axis=1), np.where(x < a, P * b / L, -P * a / L), rtol=0, atol=tol * P)
@@ -159,19 +158,19 @@ def test_a_deck_run_carries_its_girders_section_forces():
 
 @pytest.mark.slow
 def test_a_slow_force_on_a_deck_gives_the_static_moment_across_its_girders():
-    # As on the beam: six of the deck's modes with the static correction, a force crossing at 0.5 m/s on
+    # As on the beam: six of the deck's modes with the static correction, a force crossing at 1 m/s on
     # the centre girder; the girders' moments at midspan sum to P·G_M within 4α of the peak.
     deck = _deck()
     f1 = float(np.asarray(deck.natural_frequencies(1))[0])
-    speed, P, L = 0.5, 1.0e5, 21.3
+    speed, P, L = 1.0, 1.0e5, 21.3
     alpha = speed / (2 * f1 * L)
     sections = [(10.65, y) for y in np.asarray(deck.girder_y)]
-    res = vb.simulate(deck, vb.MovingForce(P), speed=speed, dt=5e-3, n_modes=6, saveat=vb.SaveAt(sections=sections))
+    res = vb.simulate(deck, vb.MovingForce(P), speed=speed, dt=1e-2, n_modes=6, saveat=vb.SaveAt(sections=sections))
     xp = np.asarray(res.axle_position)[:, 0]
     on = (xp > 0) & (xp < L) & (np.abs(xp - 10.65) > L / 10)  # off the sections' own elements
     exact = P * np.where(10.65 <= xp, (L - xp) * 10.65 / L, xp * (L - 10.65) / L)
     total = np.asarray(res.bending_moment).sum(axis=1)
-    assert np.abs(total - exact)[on].max() < 4 * alpha * P * L / 4, alpha  # measured 0.0016 of peak, 4α = 0.0078
-    plain = vb.simulate(deck, vb.MovingForce(P), speed=speed, dt=5e-3, n_modes=6, static_correction=False,
+    assert np.abs(total - exact)[on].max() < 4 * alpha * P * L / 4, alpha  # measured 0.0031 of peak, 4α = 0.0156
+    plain = vb.simulate(deck, vb.MovingForce(P), speed=speed, dt=1e-2, n_modes=6, static_correction=False,
                         saveat=vb.SaveAt(sections=sections))
     assert np.abs(np.asarray(plain.bending_moment).sum(axis=1) - exact)[on].max() > 4 * alpha * P * L / 4  # 0.045

@@ -34,8 +34,8 @@ def _exact(beam, car, speed, dt, road, n_steps, n_modes):
     """The run on its own step count: ``_run`` called as a caller's trace would call it."""
     moving = _simulate._vehicles(car, speed, 0.0, 0.0)
     return _simulate._run(beam, moving, road, vb.LinearContact(), np.float64(dt), np.float64(9.81),
-                          undamaged_eigen(beam), np.zeros(0), None, integrator=vb.HHT(), n_steps=n_steps,
-                          n_modes=n_modes, static_correction=True)
+                          undamaged_eigen(beam), np.zeros(0), np.zeros(0), None, integrator=vb.HHT(),
+                          n_steps=n_steps, n_modes=n_modes, static_correction=True)
 
 
 @pytest.fixture
@@ -57,6 +57,9 @@ def test_an_eager_run_on_a_bucket_is_the_run_of_its_own_length(small_beam, fresh
     ref = _exact(small_beam, car, 12.0, dt, road, n, vb.auto_n_modes(small_beam, dt))
     np.testing.assert_array_equal(res.t, ref.t)
     for name in TIME_FIELDS:
+        if getattr(ref, name) is None:  # the section forces of a run without sections
+            assert getattr(res, name) is None, name
+            continue
         got, want = np.asarray(getattr(res, name)), np.asarray(getattr(ref, name))
         assert got.shape == want.shape, name
         # The same operations step for step (measured bit-identical); a few ulps allowed.

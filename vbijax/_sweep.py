@@ -145,6 +145,9 @@ def _check_saveat(saveat, beam: Beam):
     saveat = check_saveat(saveat)
     if saveat.channels is None:
         raise ValueError(f"saveat.channels: a sweep stores channels; name them (one of {', '.join(CHANNELS)})")
+    if np.size(saveat.sections) or {"bending_moment", "shear_force"} & set(saveat.channels):
+        raise ValueError("saveat.sections: vb.sweep does not store section forces yet; run jax.vmap(vb.simulate) "
+                         "with SaveAt(sections=...) for them")
     return saveat, np.asarray(_check_points(saveat.bridge_points, beam))
 
 
