@@ -79,7 +79,8 @@ class DiscrepancyLevel:
     """An estimated discrepancy: per channel name, a PSD constant on bands.
 
     ``channels``: DOF names; ``edges``: per channel the band edges (Hz,
-    n_b + 1, the last ``inf``); ``psd``: per channel (n_b,) the one-sided PSD
+    n_b + 1, from 0 to the highest Nyquist frequency of its records; a
+    frequency above the last edge belongs to the last band); ``psd``: per channel (n_b,) the one-sided PSD
     ``D_cb`` in (channel unit)²/Hz, a leaf (zero where the noise explains the
     data).
     """
@@ -99,17 +100,17 @@ class DiscrepancyLevel:
         return psd[self.band_of(channel, f)] * (0.5 * fs)
 
     def rms(self, channel: str, f_max: float | None = None) -> float:
-        """RMS of the discrepancy of ``channel`` up to ``f_max`` Hz (default: the last finite band edge)."""
+        """RMS of the discrepancy of ``channel`` up to ``f_max`` Hz (default: the last band edge, the
+        highest Nyquist frequency of its records)."""
         e = np.asarray(self.edges[self.channels.index(channel)], float)
-        top = e[-2] if f_max is None else float(f_max)
+        top = e[-1] if f_max is None else float(f_max)
         width = np.clip(np.minimum(e[1:], top) - e[:-1], 0.0, None)
         return float(np.sqrt(np.sum(np.asarray(self.psd[self.channels.index(channel)]) * width)))
 
     def strongest_band(self, channel: str) -> tuple[float, float]:
         """(f_low, f_high) Hz of the band that holds most of ``channel``'s discrepancy power."""
         e = self.edges[self.channels.index(channel)]
-        width = np.diff(np.minimum(np.asarray(e, float), e[-2] * 2))
-        b = int(np.argmax(np.asarray(self.psd[self.channels.index(channel)]) * width))
+        b = int(np.argmax(np.asarray(self.psd[self.channels.index(channel)]) * np.diff(np.asarray(e, float))))
         return float(e[b]), float(e[b + 1])
 
     @property
@@ -119,9 +120,9 @@ class DiscrepancyLevel:
 
 
 def _log_edges(f_low: float, f_high: float, n_bands: int) -> np.ndarray:
-    """``[0, f_low·r, …, f_high, inf]``: ``n_bands`` bands, logarithmic above ``f_low``."""
+    """``[0, f_low·r, …, f_high]``: ``n_bands`` bands, logarithmic above ``f_low``."""
     inner = np.geomspace(f_low, f_high, n_bands + 1)[1:-1] if n_bands > 1 else np.zeros(0)
-    return np.concatenate([[0.0], inner, [np.inf]])
+    return np.concatenate([[0.0], inner, [f_high]])
 
 
 def _merge(edges: np.ndarray, counts: np.ndarray, least: int) -> np.ndarray:
@@ -134,7 +135,7 @@ def _merge(edges: np.ndarray, counts: np.ndarray, least: int) -> np.ndarray:
             acc = 0
     if acc < least and len(keep) > 1:
         keep.pop()  # the top band is too thin: it joins the one below
-    return np.asarray(keep + [np.inf])
+    return np.asarray(keep + [float(edges[-1])])
 
 
 def coefficient_frequencies(misfit, n: int, dt: float) -> Float[np.ndarray, " m"]:
