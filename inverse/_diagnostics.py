@@ -55,9 +55,11 @@ def discrepancy_warnings(problem, chi2_noise) -> list:
     for ch in level.channels:
         if not np.any(np.asarray(level.psd[level.channels.index(ch)]) > 0):
             continue
-        seen = [(i, float(c[problem.channel_names(info).index(ch)]), float(s[problem.channel_names(info).index(ch)]))
-                for i, (info, c, s) in enumerate(zip(problem.passes, chi2_noise, problem.sigmas))
-                if ch in problem.channel_names(info)]
+        seen = []  # (pass, χ²/datum against the noise alone, noise level) of every pass recording ch
+        for i, (info, c, s) in enumerate(zip(problem.passes, chi2_noise, problem.sigmas)):
+            names = problem.channel_names(info)
+            if ch in names:
+                seen.append((i, float(c[names.index(ch)]), float(s[names.index(ch)])))
         worst = max(seen, key=lambda t: t[1])
         noise = float(np.sqrt(np.mean([t[2] ** 2 for t in seen])))
         rms = level.rms(ch)

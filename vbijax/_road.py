@@ -63,6 +63,12 @@ class Profile:
         i = jnp.clip(jnp.searchsorted(self.x, x, side="right") - 1, 0, self.x.shape[0] - 2)
         return (self.elevation[i + 1] - self.elevation[i]) / (self.x[i + 1] - self.x[i])
 
+    def at(self, x: Float[ArrayLike, "n_t n_axles"], lateral: Float[ArrayLike, " n_axles"]
+           ) -> tuple[Float[Array, "n_t n_axles"], Float[Array, "n_t n_axles"]]:
+        """``(elevation (m), slope dr/dx)`` under each wheel at ``x``: one profile under every wheel, whatever
+        its ``lateral`` offset (``vbijax.TwoTrackRoad.at`` gives each track its own)."""
+        return self(x), self.slope(x)
+
     def moving_average(self, patch_length: Float[ArrayLike, ""]) -> "Profile":
         """The profile seen through a tyre patch: the mean over ``patch_length`` (m).
 

@@ -84,16 +84,13 @@ class SaveAt:
             if not np.all(np.isfinite(pts)):
                 raise ValueError("saveat.bridge_points: must be finite positions (m), "
                                  f"got {np.atleast_1d(pts).tolist()}")
-            points = tuple(float(x) for x in np.atleast_1d(pts)) if pts.ndim < 2 else \
-                tuple((float(x), float(y)) for x, y in pts)
-            object.__setattr__(self, "bridge_points", points)
+            object.__setattr__(self, "bridge_points", _as_tuple(pts))
         if v.is_concrete(self.sections):
             sec = np.atleast_1d(np.asarray(self.sections, dtype=float))
             if not (sec.ndim == 1 or (sec.ndim == 2 and sec.shape[1] == 2)) or not np.all(np.isfinite(sec)):
                 raise ValueError("saveat.sections: must be a sequence of finite stations x (m), or of (x, y) pairs "
                                  f"on a deck's girder lines, got {np.asarray(self.sections).tolist()!r}")
-            object.__setattr__(self, "sections", tuple(float(x) for x in sec) if sec.ndim == 1 else
-                               tuple((float(x), float(y)) for x, y in sec))
+            object.__setattr__(self, "sections", _as_tuple(sec))
         if self.channels is not None and {"bending_moment", "shear_force"} & set(self.channels) \
                 and np.shape(self.sections) in ((0,), ()):
             raise ValueError("saveat.sections: give stations (m) for the bending_moment and shear_force channels")
@@ -115,6 +112,13 @@ class SaveAt:
         xp = np if v.is_concrete((length, self.bridge_points)) else jnp
         pts = xp.atleast_1d(xp.asarray(self.bridge_points, dtype=float))
         return xp.concatenate([xp.atleast_1d(xp.asarray(length, dtype=float) / 2), pts])
+
+
+def _as_tuple(positions: np.ndarray) -> tuple:
+    """Checked positions as a hashable tuple: floats x for a scalar or (n,), (x, y) pairs for (n, 2)."""
+    if positions.ndim < 2:
+        return tuple(float(x) for x in np.atleast_1d(positions))
+    return tuple((float(x), float(y)) for x, y in positions)
 
 
 def _check_channels(channels) -> None:

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ._beam import locate
+from ._grillage import Grillage
 
 
 def _hermite_rows(xi, le, ei, cols, n_dof: int):
@@ -66,7 +67,7 @@ def girder_section_rows(deck, x: Float[ArrayLike, " n_s"], y: Float[ArrayLike, "
 
 def rows_of(bridge, sections) -> tuple[Float[Array, "n_s n_dof"], Float[Array, "n_s n_dof"]]:
     """The section rows of a beam at stations ``sections`` (n_s,) or of a grillage at (x, y) pairs (n_s, 2)."""
-    if getattr(bridge, "girder_y", None) is not None:
+    if isinstance(bridge, Grillage):
         sections = jnp.asarray(sections, dtype=float).reshape(-1, 2)
         return girder_section_rows(bridge, sections[:, 0], sections[:, 1])
     return section_rows(bridge, sections)

@@ -347,17 +347,18 @@ def _end_time(beam, moving):
 def _drive(beam, moving, road, t, lane_offset=0.0):
     """Per-step inputs of the scan: contact elements, masked shape functions, road. On a deck: the deck
     rule's DOF indices and weights at (x, lane_offset + each wheel's lateral offset)."""
-    pos, vel = [], []
+    pos, vel, lat = [], [], []
     for mv in moving:
         lin = mv.vehicle.as_linear()
         x_front = mv.start + mv.speed * t + 0.5 * mv.acceleration * t * t
         pos.append(x_front[:, None] - lin.axle_offsets[None, :])
         vel.append(jnp.broadcast_to((mv.speed + mv.acceleration * t)[:, None], (t.shape[0], lin.n_axles)))
+        lat.append(lin.lateral())
     x = jnp.concatenate(pos, axis=1)
     xdot = jnp.concatenate(vel, axis=1)
+    lateral = jnp.concatenate(lat)  # each contact's offset from its vehicle's centre line (m, left positive)
     if deck_model.is_deck(beam):
-        y = lane_offset + jnp.concatenate([mv.vehicle.lateral() for mv in moving])
-        index, shape = deck_model.contact_rule(beam, x, y)
+        index, shape = deck_model.contact_rule(beam, x, lane_offset + lateral)
         contact = {"index": index, "shape": shape}
     else:
         elem, xi = locate(x, beam.length, beam.n_elements)
@@ -366,12 +367,9 @@ def _drive(beam, moving, road, t, lane_offset=0.0):
     if road is None:
         r = jnp.zeros_like(x)
         rd = jnp.zeros_like(x)
-    elif isinstance(road, TwoTrackRoad):
-        r, slope = road.at(x, jnp.concatenate([mv.vehicle.lateral() for mv in moving]))
-        rd = slope * xdot
     else:
-        r = road(x)
-        rd = road.slope(x) * xdot
+        r, slope = road.at(x, lateral)
+        rd = slope * xdot
     return x, {**contact, "road": r, "road_rate": rd}
 
 
