@@ -99,11 +99,14 @@ class Optimiser:
 @partial(jax.jit, static_argnames=("fun", "settings"))
 def _init(problem, params, *, fun, settings: Optimiser):
     del problem, fun
-    state = jax.vmap(settings.transformation().init)(params)
-    # Strong types: optax's init leaves some counters weakly typed while the
-    # update returns them strongly typed, which would make the second call of
-    # the step compile again.
-    return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=a.dtype), state)
+    # optax's init leaves some counters weakly typed, while the update returns them strongly typed.
+    return strongly_typed(jax.vmap(settings.transformation().init)(params))
+
+
+def strongly_typed(tree):
+    """``tree`` with every leaf strongly typed: a loop that feeds a jitted step's outputs back as its
+    inputs then calls it with one signature, where a weakly typed initial leaf would compile it twice."""
+    return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=jnp.asarray(a).dtype), tree)
 
 
 @partial(jax.jit, static_argnames=("fun", "settings"))

@@ -57,7 +57,7 @@ from tqdm.auto import tqdm
 from ._decision import ZONE_LENGTH, exceedance_probability
 from ._grid import ElementGrid
 from ._loss import objective_natural
-from ._optimise import Whitened, flatten, layout
+from ._optimise import Whitened, flatten, layout, strongly_typed
 from ._parametrisation import Regularisation
 from ._result import require_problem
 
@@ -140,6 +140,13 @@ def _chain(w: Whitened, state, da_state, keys, adapt, step_size, *, max_doubling
 
     (state, da_state), out = jax.lax.scan(body, (state, da_state), keys)
     return state, da_state, out
+
+
+@jax.jit
+def _initial_state(w: Whitened):
+    """The NUTS state at the optimum (whitened origin): its log density and gradient, compiled (run
+    eagerly, the simulation's gradient would dispatch operation by operation)."""
+    return _nuts(w, 0.5, 1).init(jnp.zeros(w.origin.size))
 
 
 @jax.jit
@@ -392,21 +399,23 @@ def _one_chain(w, key, n_warmup: int, n_samples: int, max_tree_depth: int, bar) 
     from blackjax.adaptation.step_size import dual_averaging_adaptation
 
     init_da, _, final_da = dual_averaging_adaptation(0.8)
-    state = _nuts(w, 0.5, max_tree_depth).init(jnp.zeros(w.origin.size))
+    state = _initial_state(w)
     if not np.isfinite(float(state.logdensity)):
         raise ValueError("result: the log posterior is not finite at the optimum")
-    da = init_da(0.5)
+    # One signature for every block, warm-up and draws alike: one compilation of the chain.
+    state, da = strongly_typed((state, init_da(0.5)))
+    half = jnp.asarray(0.5, dtype=state.logdensity.dtype)
     blocks_w, blocks_s = _blocks(n_warmup), _blocks(n_samples)
     keys = iter(jax.random.split(key, len(blocks_w) + len(blocks_s)))
     for n in blocks_w:
         state, da, _ = _chain(w, state, da, jax.random.split(next(keys), n), jnp.asarray(True),
-                              jnp.asarray(0.5), max_doublings=max_tree_depth)
+                              half, max_doublings=max_tree_depth)
         bar.update(n)
-    eps = final_da(da) if n_warmup else jnp.asarray(0.5)
+    eps = final_da(da) if n_warmup else half
     parts = []
     for n in blocks_s:
         state, da, part = _chain(w, state, da, jax.random.split(next(keys), n), jnp.asarray(False),
-                                 jnp.asarray(eps), max_doublings=max_tree_depth)
+                                 jnp.asarray(eps, dtype=half.dtype), max_doublings=max_tree_depth)
         parts.append(part)
         bar.update(n)
     xs, div, acc, steps = (list(column) for column in zip(*parts))

@@ -21,6 +21,7 @@ from conftest import HC_VEHICLE, identification_at
 
 import inverse
 import vbijax as vb
+from inverse._sampling import _chain
 
 pytest.importorskip("blackjax")
 # One worker runs this file's identifications and samplers: they share shapes, hence compiled programs
@@ -55,8 +56,11 @@ def test_flat_likelihood_gives_back_the_prior(setup):
     # (the bound 0.95 lies 6σ further: negligible).
     flat = inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration, m.channels, noise=np.array([1e6, 1e6]))
     l1 = 2.5
-    post = inverse.sample_posterior(_identify(beam, vehicle, flat, l1=l1), n_samples=150, n_warmup=50,
-                                    progress=False)
+    result = _identify(beam, vehicle, flat, l1=l1)
+    compiled = _chain._cache_size()
+    post = inverse.sample_posterior(result, n_samples=150, n_warmup=50, progress=False)
+    # Warm-up and draws, block after block, run one compiled chain (none if the next test ran first).
+    assert _chain._cache_size() - compiled <= 1
     loss = 1.0 - post.flat
     sigma, mu = 1.0 / np.sqrt(L2), -l1 / L2
     a = -mu / sigma
