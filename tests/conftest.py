@@ -1,13 +1,28 @@
 import os
 
 # The suite is compile-bound (hundreds of small programs, most run once): XLA's CPU backend compiles
-# them without LLVM's optimisation passes, which cuts compile time by about a quarter. The programs
-# (HLO, fusions, operation order) are the ones users run; only the machine code is less optimised.
-# A user's own XLA_FLAGS value wins; subprocess tests set their own environment.
+# them without LLVM's optimisation passes, which cuts compile time by about a quarter, and with its
+# classic elemental emitters for fusions instead of the MLIR fusion emitters, which halves it again
+# (a simulation 1.12 -> 0.54 s, a vmap of it 2.67 -> 1.50 s, its gradient 4.36 -> 3.29 s; same
+# results, run times within 20 %). The programs (HLO, fusions, operation order) are the ones users run;
+# only the machine code differs. A user's own XLA_FLAGS value wins; subprocess tests set their own
+# environment.
 #: XLA_FLAGS as the user set them (``None``: unset), for what runs as a user runs it (the notebooks).
 USER_XLA_FLAGS = os.environ.get("XLA_FLAGS")
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+
+
+def _jaxlib_at_least(major: int, minor: int) -> bool:
+    from importlib.metadata import version
+
+    return tuple(int(p) for p in version("jaxlib").split(".")[:2]) >= (major, minor)
+
+
+# An XLA flag this jaxlib does not know would abort the process: the emitter option only where it exists.
+for _option, _flag in (("xla_backend_optimization_level", "--xla_backend_optimization_level=0"),
+                       ("xla_cpu_use_fusion_emitters", "--xla_cpu_use_fusion_emitters=false")):
+    if _option not in os.environ.get("XLA_FLAGS", "") and (_option != "xla_cpu_use_fusion_emitters"
+                                                         or _jaxlib_at_least(0, 7)):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _flag).strip()
 
 # Many tests compile the same programs (same shapes) in different worker processes, subprocesses
 # and test modules: one compilation cache for the whole run lets each be compiled once (the fast
