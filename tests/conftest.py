@@ -7,8 +7,9 @@ import os
 # results, run times within 20 %). The programs (HLO, fusions, operation order) are the ones users run;
 # only the machine code differs. A user's own XLA_FLAGS value wins; subprocess tests set their own
 # environment.
-#: XLA_FLAGS as the user set them (``None``: unset), for what runs as a user runs it (the notebooks).
-USER_XLA_FLAGS = os.environ.get("XLA_FLAGS")
+# The flags as the user set them, kept in the environment by the first process (the xdist controller),
+# whose changes the workers inherit.
+_USER_XLA_FLAGS = os.environ.setdefault("VBIJAX_TESTS_USER_XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
 
 
 def _jaxlib_at_least(major: int, minor: int) -> bool:
@@ -17,12 +18,20 @@ def _jaxlib_at_least(major: int, minor: int) -> bool:
     return tuple(int(p) for p in version("jaxlib").split(".")[:2]) >= (major, minor)
 
 
+def _with_options(flags: str, options: dict[str, str]) -> str:
+    """``flags`` with each ``--option=value`` whose option they do not set already."""
+    return " ".join([flags, *(f"--{k}={v}" for k, v in options.items() if k not in flags)]).strip()
+
+
 # An XLA flag this jaxlib does not know would abort the process: the emitter option only where it exists.
-for _option, _flag in (("xla_backend_optimization_level", "--xla_backend_optimization_level=0"),
-                       ("xla_cpu_use_fusion_emitters", "--xla_cpu_use_fusion_emitters=false")):
-    if _option not in os.environ.get("XLA_FLAGS", "") and (_option != "xla_cpu_use_fusion_emitters"
-                                                         or _jaxlib_at_least(0, 7)):
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _flag).strip()
+_EMITTERS = {"xla_cpu_use_fusion_emitters": "false"} if _jaxlib_at_least(0, 7) else {}
+# Added to the flags of this process, which a subprocess may have set before it imports this module.
+os.environ["XLA_FLAGS"] = _with_options(os.environ.get("XLA_FLAGS", ""),
+                                        {"xla_backend_optimization_level": "0", **_EMITTERS})
+#: XLA_FLAGS for the notebooks' kernels: the user's, with the emitter option only. They run as a user runs
+#: them, with LLVM's optimisations: their loops run long enough that those pay (notebook 04: 37 s with, 42
+#: without); the classic emitters still cut notebook 04 from 41 to 32 s and notebook 05 from 18 to 14 s.
+NOTEBOOK_XLA_FLAGS = _with_options(_USER_XLA_FLAGS, _EMITTERS)
 
 # Many tests compile the same programs (same shapes) in different worker processes, subprocesses
 # and test modules: one compilation cache for the whole run lets each be compiled once (the fast

@@ -9,7 +9,7 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-from conftest import USER_XLA_FLAGS
+from conftest import NOTEBOOK_XLA_FLAGS
 
 NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 
@@ -33,11 +33,8 @@ def test_notebook_is_stripped(path):
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_executes(path, monkeypatch):
-    # The kernel runs with the user's XLA flags, not the suite's compile-time setting (conftest).
-    if USER_XLA_FLAGS is None:
-        monkeypatch.delenv("XLA_FLAGS", raising=False)
-    else:
-        monkeypatch.setenv("XLA_FLAGS", USER_XLA_FLAGS)
+    # The kernel runs with the user's XLA flags and the suite's emitter option (conftest).
+    monkeypatch.setenv("XLA_FLAGS", NOTEBOOK_XLA_FLAGS)
     nb = nbformat.read(path, as_version=4)
     # kernel "python3" runs this interpreter (jupyter_client substitutes sys.executable for "python"),
     # so the kernel sees the same installed vbijax; the notebook's folder is its working directory.
