@@ -76,3 +76,26 @@ def test_road_moves_the_vehicle(hc_beam, hc_vehicle):
     rough = vb.simulate(hc_beam, hc_vehicle, speed=10.0, road=road)
     assert float(jnp.std(rough.vehicle_acceleration[:, 0])) > 3 * float(jnp.std(smooth.vehicle_acceleration[:, 0]))
     np.testing.assert_allclose(rough.road_elevation[:, 0], road(rough.axle_position[:, 0]))
+
+
+def test_a_vmap_over_keys_gives_a_batch_of_roads_each_of_which_runs_as_itself():
+    # JAX rebuilds vmap's outputs with a leading batch axis on every leaf: a batch of profiles (and of
+    # two-track roads), which the constructor's 1-D check must not refuse, and which a vmap of simulate maps.
+    keys = jax.random.split(jax.random.PRNGKey(4), 3)
+    kw = dict(length=20.0, start=-6.0, dx=0.05)
+    roads = jax.vmap(lambda k: vb.iso8608(k, "B", **kw))(keys)
+    tracks = jax.vmap(lambda k: vb.iso8608_tracks(k, "B", track_width=1.8, **kw))(keys)
+    assert roads.elevation.shape == (3, 401) and tracks.right.x.shape == (3, 401)  # 20 m at 5 cm
+    beam = vb.Beam.uniform(length=10.0, E=2e11, I=0.01, mass_per_length=4000.0, n_elements=4)
+    car = vb.QuarterCar(body_mass=4000.0, axle_mass=400.0, suspension_stiffness=4e5, tyre_stiffness=2e6)
+
+    def run(road):
+        return vb.simulate(beam, car, speed=20.0, dt=2e-3, road=road).vehicle_acceleration
+
+    batch = jax.jit(jax.vmap(run))(roads)
+    for i, k in enumerate(keys):
+        # Each member is the road of its key (one FFT each, batched or not: round-off of the transform).
+        one, pair = vb.iso8608(k, "B", **kw), vb.iso8608_tracks(k, "B", track_width=1.8, **kw)
+        for got, want in ((roads.elevation[i], one.elevation), (tracks.right.elevation[i], pair.right.elevation)):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(np.asarray(want)).max())
+        np.testing.assert_allclose(batch[i], run(one), rtol=0, atol=1e-10 * np.abs(np.asarray(batch[i])).max())

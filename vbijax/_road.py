@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -23,7 +22,7 @@ from . import _validate as v
 ISO8608_GD = {c: 16e-6 * 4.0**i for i, c in enumerate("ABCDEFGH")}
 
 
-@partial(jax.tree_util.register_dataclass, data_fields=["x", "elevation"], meta_fields=[])
+@v.validated_pytree(data_fields=["x", "elevation"], meta_fields=[])
 @dataclasses.dataclass(frozen=True)
 class Profile:
     """A road profile: elevations ``elevation`` (m) at increasing stations ``x`` (m).

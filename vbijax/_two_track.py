@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -49,7 +48,7 @@ def isotropic_coherence(n: Float[ArrayLike, " n"], track_width: float, waviness:
     return np.where(x > 0, np.nan_to_num(out, nan=0.0), 1.0)
 
 
-@partial(jax.tree_util.register_dataclass, data_fields=["left", "right"], meta_fields=[])
+@v.validated_pytree(data_fields=["left", "right"], meta_fields=[])
 @dataclasses.dataclass(frozen=True)
 class TwoTrackRoad:
     """A road of two wheel tracks: ``left`` and ``right`` ``Profile`` s on the same stations (m).

@@ -174,3 +174,34 @@ def validate_fields(obj, checks: dict) -> None:
     cls = type(obj).__name__
     for name, check in checks.items():
         check(f"{cls}.{name}", values[name])
+
+
+def validated_pytree(*, data_fields: list[str], meta_fields: list[str]):
+    """Register a frozen dataclass whose constructor validates as a pytree that JAX rebuilds without it.
+
+    The constructor checks what a user builds (shapes, ranges); JAX's own rebuilds
+    (``vmap``'s batched outputs, whose leaves carry a leading batch axis, ``tree_map``)
+    restore fields that were checked when the object was built, so the rebuild sets
+    them directly. Flattening is ``jax.tree_util.register_dataclass``'s: the data
+    fields are the leaves (keyed by attribute), the meta fields the static part.
+    """
+    import jax
+
+    def wrap(cls):
+        def flatten_with_keys(obj):
+            return ([(jax.tree_util.GetAttrKey(n), getattr(obj, n)) for n in data_fields],
+                    tuple(getattr(obj, n) for n in meta_fields))
+
+        def flatten(obj):
+            return [getattr(obj, n) for n in data_fields], tuple(getattr(obj, n) for n in meta_fields)
+
+        def unflatten(meta, leaves):
+            obj = object.__new__(cls)
+            for name, value in (*zip(data_fields, leaves), *zip(meta_fields, meta)):
+                object.__setattr__(obj, name, value)
+            return obj
+
+        jax.tree_util.register_pytree_with_keys(cls, flatten_with_keys, unflatten, flatten)
+        return cls
+
+    return wrap
