@@ -218,6 +218,10 @@ class Problem:
                 out[i] = observe(acc[j][:, np.asarray(info.channels)], info.taps, info.stride, info.n)
         return tuple(out)
 
+    def misfit_rows(self, info: PassInfo) -> int:
+        """Rows per channel of a pass's residual block: its samples, or its spectral coefficients."""
+        return self.misfit.transform(np.zeros((info.n, len(info.channels))), self.dt * info.stride).shape[0]
+
     def channel_names(self, info: PassInfo) -> list[str]:
         """The DOF names of a pass's recorded channels."""
         names = self.vehicles[info.vehicle].dof_names

@@ -77,8 +77,7 @@ def _fits_the_noise(problem: Problem, result: Fit, settings: Discrepancy) -> boo
     """
     nat = problem.natural_from_free(result.free)
     chi2 = 2.0 * (result.value - float(problem.penalty(nat)))
-    n = sum(problem.misfit.transform(np.zeros((info.n, len(info.channels))), problem.dt * info.stride).size
-            for info in problem.passes)
+    n = sum(problem.misfit_rows(info) * len(info.channels) for info in problem.passes)
     return chi2 / n <= 1.0 + settings.significance * np.sqrt(2.0 / n)
 
 

@@ -114,7 +114,7 @@ def gauss_newton(problem: Problem, nat: dict, rescale=None):
     start = 0
     for info, do in zip(problem.passes, rescale):
         n_ch = len(info.channels)
-        m = problem.misfit.transform(np.zeros((info.n, n_ch)), problem.dt * info.stride).shape[0]
+        m = problem.misfit_rows(info)
         block = r[start:start + m * n_ch].reshape(m, n_ch)
         s = np.sqrt(np.mean(block**2, axis=0)) if do else np.ones(n_ch)
         s = np.where(s > 0, s, 1.0)
