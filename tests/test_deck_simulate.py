@@ -146,6 +146,7 @@ def test_a_truncated_modal_bridge_needs_the_correction_off():
         vb.simulate(bridge, vb.FullCar(**FULL), speed=12.0, dt=2e-3, n_modes=5)
 
 
+@pytest.mark.slow
 def test_auto_basis_under_vmap_over_damage():
     deck, car = _deck(), vb.FullCar(**FULL)
     # "auto" counts the undamaged deck's modes, so a vmap over damage keeps one basis.

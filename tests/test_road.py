@@ -78,6 +78,7 @@ def test_road_moves_the_vehicle(hc_beam, hc_vehicle):
     np.testing.assert_allclose(rough.road_elevation[:, 0], road(rough.axle_position[:, 0]))
 
 
+@pytest.mark.slow
 def test_a_vmap_over_keys_gives_a_batch_of_roads_each_of_which_runs_as_itself():
     # JAX rebuilds vmap's outputs with a leading batch axis on every leaf: a batch of profiles (and of
     # two-track roads), which the constructor's 1-D check must not refuse, and which a vmap of simulate maps.
