@@ -38,7 +38,7 @@ def exact_program(beam, car, road, speed: float, n_steps: int):
     """The compiled run of exactly ``n_steps`` steps and its arguments (what a caller's trace runs)."""
     moving = _simulate._vehicles(car, speed, 0.0, 0.0)
     args = jax.tree_util.tree_map(jax.numpy.asarray, (beam, moving, road, vb.LinearContact(), 1e-3, 9.81,
-                                                      undamaged_eigen(beam), np.zeros(0)))
+                                                      undamaged_eigen(beam), np.zeros(0), np.zeros(0)))
     kw = dict(integrator=vb.HHT(), n_steps=n_steps, n_modes=vb.auto_n_modes(beam, 1e-3), static_correction=True)
     return _simulate._run.lower(*args, None, **kw).compile(), (*args, None)
 
