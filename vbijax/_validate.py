@@ -185,7 +185,6 @@ def validated_pytree(*, data_fields: list[str], meta_fields: list[str]):
     them directly. Flattening is ``jax.tree_util.register_dataclass``'s: the data
     fields are the leaves (keyed by attribute), the meta fields the static part.
     """
-    import jax
 
     def wrap(cls):
         def flatten_with_keys(obj):
