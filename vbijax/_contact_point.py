@@ -85,7 +85,11 @@ def tyre_forces(vehicle, acceleration: Float[ArrayLike, "n_t n_vehicle_dof"]) ->
     vehicle's DOF order (``vehicle.dof_names``). A vehicle whose tyres do
     not carry its rigid-body motions one to one (a full car) is refused.
     """
-    a = _check_acceleration(vehicle, acceleration)
+    return _balanced_forces(vehicle, _check_acceleration(vehicle, acceleration))
+
+
+def _balanced_forces(vehicle, a: Float[Array, "n_t n_vehicle_dof"]) -> Float[Array, "n_t n_axles"]:
+    """``tyre_forces`` of accelerations ``a`` already checked."""
     gain, mass = _balance(vehicle)
     return a @ jnp.asarray(gain @ mass, a.dtype).T
 
@@ -133,6 +137,6 @@ def contact_point_acceleration(vehicle, acceleration: Float[ArrayLike, "n_t n_ve
     lin = vehicle.as_linear()
     k = np.asarray(lin.tyre_stiffness, float)
     c = np.asarray(lin.tyre_damping, float)
-    force_rate = _second_difference(tyre_forces(vehicle, a), float(dt))
+    force_rate = _second_difference(_balanced_forces(vehicle, a), float(dt))
     return a @ jnp.asarray(lin.contact_matrix, a.dtype).T + _through_the_tyre(force_rate, jnp.asarray(k),
                                                                                jnp.asarray(c), float(dt))
