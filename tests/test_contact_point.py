@@ -71,3 +71,5 @@ def test_a_vehicle_whose_tyre_forces_the_accelerations_do_not_fix_is_refused():
         vb.contact_point_acceleration(half, jnp.zeros((10, 4)), 0.0)
     with pytest.raises(ValueError, match="at least 4 samples"):
         vb.contact_point_acceleration(half, jnp.zeros((3, 4)), 1e-3)
+    with pytest.raises(ValueError, match="vehicle: must be a vbijax vehicle, got object"):
+        vb.tyre_forces(object(), jnp.zeros((10, 4)))

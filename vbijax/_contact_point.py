@@ -35,6 +35,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from . import _validate as v
+from ._vehicle import Vehicle
 
 
 def _rigid_body_modes(lin) -> np.ndarray:
@@ -47,9 +48,9 @@ def _rigid_body_modes(lin) -> np.ndarray:
     return vt[rank:].T
 
 
-def _balance(vehicle) -> tuple[np.ndarray, np.ndarray]:
-    """``(G, M_v)`` with ``P − P_s = G M_v ÿ``, ``G = (L R)⁻ᵀ Rᵀ``: the vehicle's force balance, checked."""
-    if not hasattr(vehicle, "as_linear"):
+def _linear(vehicle):
+    """The vehicle's linear form (M, C, K, L), checked: a vbijax vehicle with DOFs and concrete matrices."""
+    if not isinstance(vehicle, Vehicle):
         raise ValueError(f"vehicle: must be a vbijax vehicle, got {type(vehicle).__name__}")
     lin = vehicle.as_linear()
     if not v.is_concrete((lin.mass, lin.stiffness, lin.damping, lin.contact_matrix)):
@@ -57,6 +58,11 @@ def _balance(vehicle) -> tuple[np.ndarray, np.ndarray]:
                          "(its rigid-body motions are found from them)")
     if lin.n_dof == 0:
         raise ValueError("vehicle: a moving force has no response to recover its contact from")
+    return lin
+
+
+def _balance(vehicle, lin) -> tuple[np.ndarray, np.ndarray]:
+    """``(G, M_v)`` with ``P − P_s = G M_v ÿ``, ``G = (L R)⁻ᵀ Rᵀ``: the vehicle's force balance, checked."""
     rigid = _rigid_body_modes(lin)
     carried = np.asarray(lin.contact_matrix, float) @ rigid  # (n_axles, k)
     n_axles = carried.shape[0]
@@ -68,9 +74,9 @@ def _balance(vehicle) -> tuple[np.ndarray, np.ndarray]:
     return np.linalg.solve(carried.T, rigid.T), np.asarray(lin.mass, float)
 
 
-def _check_acceleration(vehicle, acceleration):
+def _check_acceleration(vehicle, lin, acceleration):
     a = jnp.asarray(acceleration, float)
-    n_v = vehicle.as_linear().n_dof
+    n_v = lin.n_dof
     if a.ndim != 2 or a.shape[1] != n_v:
         raise ValueError(f"acceleration: must be (n_t, {n_v}), every DOF of the {type(vehicle).__name__} "
                          f"({', '.join(vehicle.dof_names)}), got shape {a.shape}")
@@ -85,12 +91,13 @@ def tyre_forces(vehicle, acceleration: Float[ArrayLike, "n_t n_vehicle_dof"]) ->
     vehicle's DOF order (``vehicle.dof_names``). A vehicle whose tyres do
     not carry its rigid-body motions one to one (a full car) is refused.
     """
-    return _balanced_forces(vehicle, _check_acceleration(vehicle, acceleration))
+    lin = _linear(vehicle)
+    return _balanced_forces(vehicle, lin, _check_acceleration(vehicle, lin, acceleration))
 
 
-def _balanced_forces(vehicle, a: Float[Array, "n_t n_vehicle_dof"]) -> Float[Array, "n_t n_axles"]:
-    """``tyre_forces`` of accelerations ``a`` already checked."""
-    gain, mass = _balance(vehicle)
+def _balanced_forces(vehicle, lin, a: Float[Array, "n_t n_vehicle_dof"]) -> Float[Array, "n_t n_axles"]:
+    """``tyre_forces`` of accelerations ``a`` already checked, with ``lin`` the vehicle's linear form."""
+    gain, mass = _balance(vehicle, lin)
     return a @ jnp.asarray(gain @ mass, a.dtype).T
 
 
@@ -130,13 +137,13 @@ def contact_point_acceleration(vehicle, acceleration: Float[ArrayLike, "n_t n_ve
     start error decays with the tyre's time constant c_t/k_t. Needs a
     statically determinate vehicle (``tyre_forces``).
     """
-    a = _check_acceleration(vehicle, acceleration)
+    lin = _linear(vehicle)
+    a = _check_acceleration(vehicle, lin, acceleration)
     v.check_positive("dt", dt)
     if a.shape[0] < 4:
         raise ValueError(f"acceleration: at least 4 samples for the second differences, got {a.shape[0]}")
-    lin = vehicle.as_linear()
     k = np.asarray(lin.tyre_stiffness, float)
     c = np.asarray(lin.tyre_damping, float)
-    force_rate = _second_difference(_balanced_forces(vehicle, a), float(dt))
+    force_rate = _second_difference(_balanced_forces(vehicle, lin, a), float(dt))
     return a @ jnp.asarray(lin.contact_matrix, a.dtype).T + _through_the_tyre(force_rate, jnp.asarray(k),
                                                                                jnp.asarray(c), float(dt))
