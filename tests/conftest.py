@@ -11,28 +11,6 @@ import os
 # whose changes the workers inherit.
 _USER_XLA_FLAGS = os.environ.setdefault("VBIJAX_TESTS_USER_XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
 
-
-def _jaxlib_at_least(major: int, minor: int) -> bool:
-    from importlib.metadata import version
-
-    return tuple(int(p) for p in version("jaxlib").split(".")[:2]) >= (major, minor)
-
-
-def _with_options(flags: str, options: dict[str, str]) -> str:
-    """``flags`` with each ``--option=value`` whose option they do not set already."""
-    return " ".join([flags, *(f"--{k}={v}" for k, v in options.items() if k not in flags)]).strip()
-
-
-# An XLA flag this jaxlib does not know would abort the process: the emitter option only where it exists.
-_EMITTERS = {"xla_cpu_use_fusion_emitters": "false"} if _jaxlib_at_least(0, 7) else {}
-# Added to the flags of this process, which a subprocess may have set before it imports this module.
-os.environ["XLA_FLAGS"] = _with_options(os.environ.get("XLA_FLAGS", ""),
-                                        {"xla_backend_optimization_level": "0", **_EMITTERS})
-#: XLA_FLAGS for the notebooks' kernels: the user's, with the emitter option only. They run as a user runs
-#: them, with LLVM's optimisations: their loops run long enough that those pay (notebook 04: 37 s with, 42
-#: without); the classic emitters still cut notebook 04 from 41 to 32 s and notebook 05 from 18 to 14 s.
-NOTEBOOK_XLA_FLAGS = _with_options(_USER_XLA_FLAGS, _EMITTERS)
-
 # Many tests compile the same programs (same shapes) in different worker processes, subprocesses
 # and test modules: one compilation cache for the whole run lets each be compiled once (the fast
 # tier measured 1:44 without, 1:23 with it, from an empty cache). It is the run's own directory,
@@ -47,6 +25,24 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     atexit.register(shutil.rmtree, _cache, True)
     os.environ.update(JAX_COMPILATION_CACHE_DIR=_cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
                       JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+
+from vbijax._xla_flags import jaxlib_at_least  # noqa: E402  (after the cache: it imports JAX)
+
+
+def _with_options(flags: str, options: dict[str, str]) -> str:
+    """``flags`` with each ``--option=value`` whose option they do not set already."""
+    return " ".join([flags, *(f"--{k}={v}" for k, v in options.items() if k not in flags)]).strip()
+
+
+# An XLA flag this jaxlib does not know would abort the process: the emitter option only where it exists.
+_EMITTERS = {"xla_cpu_use_fusion_emitters": "false"} if jaxlib_at_least(0, 7) else {}
+# Added to the flags of this process, which a subprocess may have set before it imports this module.
+os.environ["XLA_FLAGS"] = _with_options(os.environ.get("XLA_FLAGS", ""),
+                                        {"xla_backend_optimization_level": "0", **_EMITTERS})
+#: XLA_FLAGS for the notebooks' kernels: the user's, with the emitter option only. They run as a user runs
+#: them, with LLVM's optimisations: their loops run long enough that those pay (notebook 04: 37 s with, 42
+#: without); the classic emitters still cut notebook 04 from 41 to 32 s and notebook 05 from 18 to 14 s.
+NOTEBOOK_XLA_FLAGS = _with_options(_USER_XLA_FLAGS, _EMITTERS)
 
 import jax  # noqa: E402
 

@@ -41,13 +41,14 @@ SMALL_LOOP_FLAG = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_thr
 NO_YNN_FLAG = "--xla_cpu_experimental_ynn_fusion_type="
 
 
-def _jaxlib_has_ynn() -> bool:
-    """Whether this jaxlib knows the YNNPACK option (an unknown XLA flag aborts the process)."""
+def jaxlib_at_least(major: int, minor: int) -> bool:
+    """Whether the installed jaxlib is at least ``major.minor`` (False if unknown): whether it knows an XLA
+    option that version introduced (an unknown XLA flag aborts the process)."""
     try:
-        major, minor = (int(p) for p in importlib.metadata.version("jaxlib").split(".")[:2])
+        version = tuple(int(p) for p in importlib.metadata.version("jaxlib").split(".")[:2])
     except (importlib.metadata.PackageNotFoundError, ValueError):
         return False
-    return (major, minor) >= (0, 8)
+    return version >= (major, minor)
 
 
 def _add_flags() -> bool:
@@ -58,7 +59,7 @@ def _add_flags() -> bool:
     else:
         added = [flag for flag, option in ((SMALL_LOOP_FLAG, "xla_backend_extra_options"),
                                            (NO_YNN_FLAG, "xla_cpu_experimental_ynn_fusion_type"))
-                 if option not in flags and (flag != NO_YNN_FLAG or _jaxlib_has_ynn())]
+                 if option not in flags and (flag != NO_YNN_FLAG or jaxlib_at_least(0, 8))]
     if added:
         flags = " ".join([flags, *added]).strip()
         os.environ["XLA_FLAGS"] = flags
