@@ -155,6 +155,30 @@ def test_lanes_are_checked_by_one_public_rule_and_a_beam_has_none():
         vb.resolve_n_modes(10_000, deck, 1e-3, field="model.n_modes")
 
 
+def test_wheels_share_tracks_and_lanes_are_checked_inside_a_callers_jit():
+    from types import SimpleNamespace
+
+    from vbijax._deck_model import wheel_lines
+
+    deck, car = _deck(), vb.FullCar(**FULL)
+    seen = []
+
+    def crossing(lane):
+        def traced(factors):
+            # jnp operations inside a jit are staged out: the wheels' offsets must still count as numbers,
+            # or each wheel gets a track of its own (twice the static correction's work for a full car).
+            seen.append(wheel_lines([SimpleNamespace(vehicle=car)]))
+            return vb.simulate(deck.with_stiffness_factors(factors), car, speed=12.0, dt=2e-3, lane_offset=lane,
+                               saveat=vb.SaveAt(channels=("vehicle_acceleration",)))["vehicle_acceleration"]
+        return traced
+
+    factors = jnp.ones(deck.n_members)
+    jax.eval_shape(crossing(1.0), factors)
+    assert seen == [(1, 0, 1, 0)]
+    with pytest.raises(ValueError, match=r"lane_offset: puts wheels at y = \[3.0, 1.0, 3.0, 1.0\] m"):
+        jax.jit(crossing(2.0))(factors)
+
+
 def test_a_truncated_modal_bridge_needs_the_correction_off():
     bridge = _deck().to_modal_bridge(12)
     with pytest.raises(ValueError, match="static_correction: a ModalBridge has no stiffness matrix"):

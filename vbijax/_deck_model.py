@@ -17,6 +17,7 @@ y, where the deck rule is a beam-like rule of consecutive track values (six with
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -121,7 +122,8 @@ def check_wheel_lines(deck, lateral, lane_offset) -> None:
     ``lane_offset``: one, or one per scenario (n,) of a sweep; ``lateral``
     the wheels' offsets (n_axles,), or per scenario (n, n_axles).
     """
-    _, lines = grid(deck)
+    with jax.ensure_compile_time_eval():  # the grid's lines as numbers inside a caller's jit too
+        _, lines = grid(deck)
     if not v.is_concrete((lines, lane_offset, lateral)):
         return
     lo, hi = float(np.asarray(lines)[0]), float(np.asarray(lines)[-1])
@@ -172,11 +174,19 @@ def _left_out_solve(deck: Grillage, phi, load):
     return from_stations(solve(deck._stiffness_blocks(), projected) * free[:, :, None], order)
 
 
+def concrete_lateral(vehicle):
+    """``vehicle.lateral()`` (n_wheels,) m, as numbers wherever the vehicle's fields are numbers, a
+    caller's ``jit`` included (there ``jnp`` operations are otherwise staged out as tracers, and every
+    wheel would get a track of its own); a tracer where the fields are traced."""
+    with jax.ensure_compile_time_eval():
+        return vehicle.lateral()
+
+
 def wheel_lines(moving) -> tuple[int, ...]:
     """Each wheel's track across the deck, as the index of its line: wheels whose lateral offsets are
     equal (concrete numbers: a vehicle's front and rear wheels on one side) share a line, so that the
     step reads the residual flexibility of fewer lines; traced offsets get a line each."""
-    lateral = [mv.vehicle.lateral() for mv in moving]
+    lateral = [concrete_lateral(mv.vehicle) for mv in moving]
     if not v.is_concrete(lateral):
         return tuple(range(sum(int(np.size(lat)) for lat in lateral)))
     values = np.concatenate([np.asarray(lat, float).reshape(-1) for lat in lateral])

@@ -78,10 +78,14 @@ def at_contacts(table: Float[Array, "n n *batch"], start: Int[Array, " n_axles *
     m, k = shape.shape[:2]
     batch = table.shape[2:]
     if start.ndim == 1:
+        # One reduction per pair, stacked after: a stack of the slices inside the reduction's fused
+        # loop selects among the m² slices at every entry it reads.
         zero = jnp.zeros((), start.dtype)
-        blocks = jnp.stack([jnp.stack([
-            jax.lax.dynamic_slice(table, (start[a], start[b]) + (zero,) * len(batch), (k, k) + batch)
-            for b in range(m)]) for a in range(m)])  # (m, m, k, k, *batch)
+        sa = rpad(shape, 2 + len(batch))  # (m, k, *batch or ones)
+        pairs = [[jnp.sum(sa[a][:, None] * sa[b][None, :] * jax.lax.dynamic_slice(
+            table, (start[a], start[b]) + (zero,) * len(batch), (k, k) + batch), axis=(0, 1))
+            for b in range(m)] for a in range(m)]
+        return jnp.stack([jnp.stack(row) for row in pairs])
     else:
         n = table.shape[0]
         idx = start[:, None] + jnp.arange(k).reshape((1, k) + (1,) * (start.ndim - 1))  # (m, k, *batch)

@@ -917,7 +917,7 @@ def check_lane(bridge, vehicle: Vehicle, lane_offset: Float[ArrayLike, ""]) -> N
     Public for packages built on vbijax (``inverse`` checks its passes with it before tracing).
     """
     if deck_model.is_deck(bridge):
-        deck_model.check_wheel_lines(bridge, vehicle.lateral(), lane_offset)
+        deck_model.check_wheel_lines(bridge, deck_model.concrete_lateral(vehicle), lane_offset)
     elif v.is_concrete(lane_offset) and np.any(np.asarray(lane_offset, float) != 0.0):
         raise ValueError(f"lane_offset: a beam has no width; it takes only 0, got {lane_offset!r} (a 3D deck, "
                          "vb.Grillage or vb.ModalBridge, has lanes)")
