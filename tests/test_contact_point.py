@@ -60,6 +60,17 @@ def test_on_rigid_ground_the_contact_points_move_with_the_road_to_second_order(b
     assert errors[-1] < 1e-2  # 5.7e-3 (half car) and 1.4e-3 (quarter car) measured at 1 ms
 
 
+def test_the_contact_point_response_runs_inside_a_callers_jit(beam, road):
+    import jax
+
+    car = vb.HalfCar(**HC_VEHICLE)
+    a = vb.simulate(beam, car, speed=SPEED, dt=1e-3, road=road, approach_length=8.0).vehicle_acceleration
+    eager = np.asarray(vb.contact_point_acceleration(car, a, 1e-3))
+    # The vehicle's matrices are numbers inside the jit too (its fields are): the same function, compiled.
+    jitted = np.asarray(jax.jit(lambda acc: vb.contact_point_acceleration(car, acc, 1e-3))(a))
+    np.testing.assert_allclose(jitted, eager, rtol=0, atol=64 * EPS * np.abs(eager).max())
+
+
 def test_a_vehicle_whose_tyre_forces_the_accelerations_do_not_fix_is_refused():
     car = vb.FullCar(**FULL)
     with pytest.raises(ValueError, match="its 4 tyres carry 3 rigid-body motions"):

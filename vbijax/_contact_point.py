@@ -52,7 +52,8 @@ def _linear(vehicle):
     """The vehicle's linear form (M, C, K, L), checked: a vbijax vehicle with DOFs and concrete matrices."""
     if not isinstance(vehicle, Vehicle):
         raise ValueError(f"vehicle: must be a vbijax vehicle, got {type(vehicle).__name__}")
-    lin = vehicle.as_linear()
+    with jax.ensure_compile_time_eval():  # numbers inside a caller's jit too, where the fields are numbers
+        lin = vehicle.as_linear()
     if not v.is_concrete((lin.mass, lin.stiffness, lin.damping, lin.contact_matrix)):
         raise ValueError("vehicle: the contact-point response needs the vehicle's matrices as concrete numbers "
                          "(its rigid-body motions are found from them)")
@@ -111,7 +112,8 @@ def _second_difference(f, dt):
 
 def _through_the_tyre(force_rate, k, c, dt):
     """u (n_t, n_axles) with ``k u + c u̇ = force_rate``: force_rate/k where c = 0, else the trapezoidal rule
-    from u₀ = force_rate₀/k; its start error decays with the tyre's time constant c/k."""
+    from u₀ = force_rate₀/k; its start error decays with the tyre's time constant c/k. ``k``, ``c``: NumPy
+    arrays (n_axles,), so that the choice is made on numbers inside a caller's jit too."""
     static = force_rate / k
     if not np.any(c > 0):
         return static
@@ -145,5 +147,4 @@ def contact_point_acceleration(vehicle, acceleration: Float[ArrayLike, "n_t n_ve
     k = np.asarray(lin.tyre_stiffness, float)
     c = np.asarray(lin.tyre_damping, float)
     force_rate = _second_difference(_balanced_forces(vehicle, lin, a), float(dt))
-    return a @ jnp.asarray(lin.contact_matrix, a.dtype).T + _through_the_tyre(force_rate, jnp.asarray(k),
-                                                                               jnp.asarray(c), float(dt))
+    return a @ jnp.asarray(lin.contact_matrix, a.dtype).T + _through_the_tyre(force_rate, k, c, float(dt))
