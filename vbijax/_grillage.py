@@ -45,6 +45,41 @@ from ._station_blocks import StationBlocks, assemble, constrain, from_stations, 
 #: error (docs' theory page, "Decks").
 SUBSPACE_STEPS = 1
 
+#: Least eigenvalue of the Jacobi-scaled stiffness's Schur complements below which a grillage is a mechanism: far
+#: above a singular K's round-off (1e-15 measured) and far below stable decks' (0.002–0.08 measured, from a
+#: 400-element girder to a 2475-DOF grid).
+MECHANISM_TOLERANCE = 1e-10
+
+
+def least_schur_eigenvalue(diag: Float[np.ndarray, "n_x b b"], upper: Float[np.ndarray, "n_x1 b b"]) -> float:
+    """The least eigenvalue of the Schur complements of a symmetric block-tridiagonal matrix
+    (``vbijax._station_blocks``' storage), scaled to unit diagonal, in NumPy.
+
+    Block elimination ``S_i = D_i − E_{i−1}ᵀ S_{i−1}⁻¹ E_{i−1}`` (Golub & Van Loan 2013, §4.5.1); the
+    matrix's determinant is the product of theirs, and an S_i's eigenvalues are no less than the
+    matrix's (S_i⁻¹ is a diagonal block of the inverse of a leading principal submatrix: Cauchy
+    interlacing), so the value is small iff the matrix is singular to within it. The scaling makes it
+    free of the DOFs' units (N/m against N·m/rad). It returns −inf where a complement is singular to
+    round-off.
+    """
+    scale = 1.0 / np.sqrt(np.maximum(np.diagonal(diag, axis1=1, axis2=2), np.finfo(float).tiny))  # (n_x, b)
+    least = np.inf
+    s_prev = None
+    for i in range(diag.shape[0]):
+        s_i = scale[i][:, None] * diag[i] * scale[i][None, :]
+        if i:
+            e = scale[i - 1][:, None] * upper[i - 1] * scale[i][None, :]
+            try:
+                s_i = s_i - e.T @ np.linalg.solve(s_prev, e)
+            except np.linalg.LinAlgError:
+                return -np.inf
+        least = min(least, float(np.linalg.eigvalsh(0.5 * (s_i + s_i.T))[0]))
+        if least <= 0.0:
+            return least
+        s_prev = s_i
+    return least
+
+
 _BENDING_K = np.array([[12.0, 6.0, -12.0, 6.0], [6.0, 4.0, -6.0, 2.0], [-12.0, -6.0, 12.0, -6.0],
                        [6.0, 2.0, -6.0, 4.0]])
 _BENDING_M = np.array([[156.0, 22.0, 54.0, -13.0], [22.0, 4.0, 13.0, -3.0], [54.0, 13.0, 156.0, -22.0],
@@ -370,8 +405,10 @@ class Grillage:
         return constrain(blocks, self._free_at_stations())
 
     def _check_stable(self) -> None:
-        omega2 = np.asarray(undamaged_eigen(self)[0])  # cached: the first crossing reuses it
-        if omega2[0] > 1e-10 * max(omega2[-1], 1.0):
+        """Raise ``ValueError`` if the undamaged K on the free DOFs is singular (a mechanism), by
+        ``least_schur_eigenvalue``, at O(n_x·b³) where an eigensolve costs O(n_dof³)."""
+        blocks = _stiffness_program(self)  # one compiled program, not dozens of eager operations
+        if least_schur_eigenvalue(np.asarray(blocks.diag), np.asarray(blocks.upper)) > MECHANISM_TOLERANCE:
             return
         held = {s.girder for s in self.supports if s.rigid[0] or float(s.stiffness[0]) > 0.0}
         free = [j for j in range(self.n_girders) if j not in held]
@@ -478,6 +515,7 @@ class Grillage:
 
 # One compiled program per grillage layout (its static fields): eager, the assembly would run op by op.
 _eigen_program = jax.jit(lambda g: g._eigen())
+_stiffness_program = jax.jit(lambda g: g._stiffness_blocks(g.flexural_rigidity))
 _static_program = jax.jit(lambda g, *args: g._static_deflection(*args))
 _shapes_program = jax.jit(lambda g, x, y: evaluate(g._eigen()[1], *g.weights(x, y)))
 
