@@ -86,14 +86,13 @@ def at_contacts(table: Float[Array, "n n *batch"], start: Int[Array, " n_axles *
             table, (start[a], start[b]) + (zero,) * len(batch), (k, k) + batch), axis=(0, 1))
             for b in range(m)] for a in range(m)]
         return jnp.stack([jnp.stack(row) for row in pairs])
-    else:
-        n = table.shape[0]
-        idx = start[:, None] + jnp.arange(k).reshape((1, k) + (1,) * (start.ndim - 1))  # (m, k, *batch)
-        flat_idx = idx[:, None, :, None] * n + idx[None, :, None, :]  # (m, m, k, k, *batch)
-        full = jnp.broadcast_shapes(batch, flat_idx.shape[4:])
-        flat = jnp.broadcast_to(table, table.shape[:2] + full).reshape((n * n,) + full)
-        index = jnp.broadcast_to(flat_idx, flat_idx.shape[:4] + full).reshape((-1,) + full)
-        blocks = jnp.take_along_axis(flat, index, axis=0).reshape((m, m, k, k) + full)
+    n = table.shape[0]
+    idx = start[:, None] + jnp.arange(k).reshape((1, k) + (1,) * (start.ndim - 1))  # (m, k, *batch)
+    flat_idx = idx[:, None, :, None] * n + idx[None, :, None, :]  # (m, m, k, k, *batch)
+    full = jnp.broadcast_shapes(batch, flat_idx.shape[4:])
+    flat = jnp.broadcast_to(table, table.shape[:2] + full).reshape((n * n,) + full)
+    index = jnp.broadcast_to(flat_idx, flat_idx.shape[:4] + full).reshape((-1,) + full)
+    blocks = jnp.take_along_axis(flat, index, axis=0).reshape((m, m, k, k) + full)
     sa = rpad(shape, blocks.ndim - 2)  # (m, k, *batch)
     left = jnp.sum(sa[:, None, :, None] * blocks, axis=2)  # (m, m, k, *batch): Σ_i N_a,i R_ij
     return jnp.sum(left * sa[None, :, :], axis=2)
