@@ -181,33 +181,6 @@ def test_damage_lowers_frequencies_and_its_gradient_is_right():
     np.testing.assert_allclose(mapped, [first_frequency(b) for b in batch], rtol=8 * EPS * (f_all[-1] / f_all[0]) ** 2)
 
 
-def test_the_mechanism_check_bounds_the_scaled_stiffness_from_above_and_finds_a_singular_one():
-    from vbijax._grillage import least_schur_eigenvalue
-
-    rng = np.random.default_rng(0)
-    n_x, b = 6, 4
-    station = np.arange(n_x * b) // b
-    band = np.abs(np.subtract.outer(station, station)) <= 1
-    k = rng.normal(size=band.shape) * band
-    k = k + k.T
-    k = k + np.diag(np.abs(k).sum(axis=1) + 1.0)  # block tridiagonal, diagonally dominant: SPD
-
-    def blocks(a):
-        return (np.stack([a[i * b:(i + 1) * b, i * b:(i + 1) * b] for i in range(n_x)]),
-                np.stack([a[i * b:(i + 1) * b, (i + 1) * b:(i + 2) * b] for i in range(n_x - 1)]))
-
-    d = 1.0 / np.sqrt(np.diag(k))
-    # Each Schur complement's least eigenvalue is at least the (scaled) matrix's: interlacing.
-    assert least_schur_eigenvalue(*blocks(k)) >= np.linalg.eigvalsh(d[:, None] * k * d[None, :])[0] * (1 - 1e-12)
-    # K − u uᵀ/(uᵀ K⁻¹ u) is singular (its null vector K⁻¹u) and, with u on the last two stations, still
-    # block tridiagonal.
-    u = np.zeros(n_x * b)
-    u[-2 * b:] = rng.normal(size=2 * b)
-    singular = k - np.outer(u, u) / (u @ np.linalg.solve(k, u))
-    assert np.allclose(singular * ~band, 0.0)
-    assert least_schur_eigenvalue(*blocks(singular)) < 1e-12
-
-
 @pytest.mark.parametrize("build, message", [
     (lambda: _single_girder(supports="pinned"), "mechanism: a rigid-body or twisting mode"),
     (lambda: vb.Grillage.from_members(10.0, [0.0, 2.0], 4, 1e9, 1e8, 1e3, 10.0,

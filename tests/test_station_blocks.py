@@ -95,3 +95,29 @@ def test_a_point_on_a_track_reads_the_deck_rule_through_the_line_values(slopes):
         got = jnp.einsum("pk,pkc->pc", w, on_lines[start[:, None] + jnp.arange(w.shape[-1])])
         # Both are the same sums of products of the nodal values, regrouped: round-off only.
         np.testing.assert_allclose(got, want, rtol=0, atol=32 * EPS * float(jnp.abs(field).max()))
+
+
+def test_the_mechanism_check_bounds_the_scaled_stiffness_from_above_and_finds_a_singular_one():
+    rng = np.random.default_rng(0)
+    n_x, b = 6, 4
+    station = np.arange(n_x * b) // b
+    band = np.abs(np.subtract.outer(station, station)) <= 1
+    k = rng.normal(size=band.shape) * band
+    k = k + k.T
+    k = k + np.diag(np.abs(k).sum(axis=1) + 1.0)  # block tridiagonal, diagonally dominant: SPD
+
+    def blocks(a):
+        return (np.stack([a[i * b:(i + 1) * b, i * b:(i + 1) * b] for i in range(n_x)]),
+                np.stack([a[i * b:(i + 1) * b, (i + 1) * b:(i + 2) * b] for i in range(n_x - 1)]))
+
+    d = 1.0 / np.sqrt(np.diag(k))
+    # Each Schur complement's least eigenvalue is at least the (scaled) matrix's: interlacing.
+    scaled = d[:, None] * k * d[None, :]
+    assert _station_blocks.least_schur_eigenvalue(*blocks(k)) >= np.linalg.eigvalsh(scaled)[0] * (1 - 1e-12)
+    # K − u uᵀ/(uᵀ K⁻¹ u) is singular (its null vector K⁻¹u) and, with u on the last two stations, still
+    # block tridiagonal.
+    u = np.zeros(n_x * b)
+    u[-2 * b:] = rng.normal(size=2 * b)
+    singular = k - np.outer(u, u) / (u @ np.linalg.solve(k, u))
+    assert np.allclose(singular * ~band, 0.0)
+    assert _station_blocks.least_schur_eigenvalue(*blocks(singular)) < 1e-12

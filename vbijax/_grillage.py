@@ -38,7 +38,8 @@ from ._beam import undamaged_eigen
 from ._deck_field import deck_weights, evaluate, spread
 from ._eigen import mass_normalised_modes, rayleigh_coefficients, rayleigh_ritz
 from ._modal_bridge import ModalBridge
-from ._station_blocks import StationBlocks, assemble, constrain, from_stations, multiply, solve, station_order
+from ._station_blocks import (StationBlocks, assemble, constrain, from_stations, least_schur_eigenvalue, multiply,
+                              solve, station_order)
 
 #: Steps of subspace iteration that give a damaged grillage's modes from its undamaged ones (``Grillage._modes``):
 #: one left the benchmark deck's run within a few hundredths of a per cent of its basis's own truncation
@@ -49,35 +50,6 @@ SUBSPACE_STEPS = 1
 #: above a singular K's round-off (1e-15 measured) and far below stable decks' (0.002–0.08 measured, from a
 #: 400-element girder to a 2475-DOF grid).
 MECHANISM_TOLERANCE = 1e-10
-
-
-def least_schur_eigenvalue(diag: Float[np.ndarray, "n_x b b"], upper: Float[np.ndarray, "n_x1 b b"]) -> float:
-    """The least eigenvalue of the Schur complements of a symmetric block-tridiagonal matrix
-    (``vbijax._station_blocks``' storage), scaled to unit diagonal, in NumPy.
-
-    Block elimination ``S_i = D_i − E_{i−1}ᵀ S_{i−1}⁻¹ E_{i−1}`` (Golub & Van Loan 2013, §4.5.1); the
-    matrix's determinant is the product of theirs, and an S_i's eigenvalues are no less than the
-    matrix's (S_i⁻¹ is a diagonal block of the inverse of a leading principal submatrix: Cauchy
-    interlacing), so the value is small iff the matrix is singular to within it. The scaling makes it
-    free of the DOFs' units (N/m against N·m/rad). It returns −inf where a complement is singular to
-    round-off.
-    """
-    scale = 1.0 / np.sqrt(np.maximum(np.diagonal(diag, axis1=1, axis2=2), np.finfo(float).tiny))  # (n_x, b)
-    least = np.inf
-    s_prev = None
-    for i in range(diag.shape[0]):
-        s_i = scale[i][:, None] * diag[i] * scale[i][None, :]
-        if i:
-            e = scale[i - 1][:, None] * upper[i - 1] * scale[i][None, :]
-            try:
-                s_i = s_i - e.T @ np.linalg.solve(s_prev, e)
-            except np.linalg.LinAlgError:
-                return -np.inf
-        least = min(least, float(np.linalg.eigvalsh(0.5 * (s_i + s_i.T))[0]))
-        if least <= 0.0:
-            return least
-        s_prev = s_i
-    return least
 
 
 _BENDING_K = np.array([[12.0, 6.0, -12.0, 6.0], [6.0, 4.0, -6.0, 2.0], [-12.0, -6.0, 12.0, -6.0],

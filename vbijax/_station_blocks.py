@@ -109,6 +109,35 @@ def solve(blocks: StationBlocks, rhs: Float[Array, "n_x b k"]) -> Float[Array, "
     return jnp.concatenate([x, x_last[None]])
 
 
+def least_schur_eigenvalue(diag: Float[np.ndarray, "n_x b b"], upper: Float[np.ndarray, "n_x1 b b"]) -> float:
+    """The least eigenvalue of the Schur complements of a symmetric block-tridiagonal matrix
+    (``StationBlocks``' storage), scaled to unit diagonal, in NumPy.
+
+    Block elimination ``S_i = D_i − E_{i−1}ᵀ S_{i−1}⁻¹ E_{i−1}`` (Golub & Van Loan 2013, §4.5.1); the
+    matrix's determinant is the product of theirs, and an S_i's eigenvalues are no less than the
+    matrix's (S_i⁻¹ is a diagonal block of the inverse of a leading principal submatrix: Cauchy
+    interlacing), so the value is small iff the matrix is singular to within it. The scaling makes it
+    free of the DOFs' units (N/m against N·m/rad). It returns −inf where a complement is singular to
+    round-off.
+    """
+    scale = 1.0 / np.sqrt(np.maximum(np.diagonal(diag, axis1=1, axis2=2), np.finfo(float).tiny))  # (n_x, b)
+    least = np.inf
+    s_prev = None
+    for i in range(diag.shape[0]):
+        s_i = scale[i][:, None] * diag[i] * scale[i][None, :]
+        if i:
+            e = scale[i - 1][:, None] * upper[i - 1] * scale[i][None, :]
+            try:
+                s_i = s_i - e.T @ np.linalg.solve(s_prev, e)
+            except np.linalg.LinAlgError:
+                return -np.inf
+        least = min(least, float(np.linalg.eigvalsh(0.5 * (s_i + s_i.T))[0]))
+        if least <= 0.0:
+            return least
+        s_prev = s_i
+    return least
+
+
 def from_stations(x: Float[Array, "n_x b k"], order: Int[np.ndarray, "n_x b"]) -> Float[Array, "n_dof k"]:
     """Station blocks → rows of global DOF order (``order`` is a permutation of all DOFs)."""
     return x.reshape((-1,) + x.shape[2:])[np.argsort(order.ravel())]
