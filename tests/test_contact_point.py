@@ -84,3 +84,42 @@ def test_a_vehicle_whose_tyre_forces_the_accelerations_do_not_fix_is_refused():
         vb.contact_point_acceleration(half, jnp.zeros((3, 4)), 1e-3)
     with pytest.raises(ValueError, match="vehicle: must be a vbijax vehicle, got object"):
         vb.tyre_forces(object(), jnp.zeros((10, 4)))
+
+
+def test_the_transfer_function_of_a_quarter_car_is_its_closed_form():
+    # Quarter car: the tyre carries the whole car, P − P_s = m_s a_s + m_u a_u, and ü_c = a_u + P̈/(k_t + c_t d/dt),
+    # so H(ω) = [−ω² m_s, k_t + iω c_t − ω² m_u] / (k_t + iω c_t) for the DOFs (body, axle).
+    car = vb.QuarterCar(**QUARTER)
+    f = np.array([0.0, 0.5, 3.0, 12.0, 80.0])
+    w = 2 * np.pi * f
+    z = QUARTER["tyre_stiffness"] + 1j * w * QUARTER["tyre_damping"]
+    truth = np.stack([-(w**2) * QUARTER["body_mass"], z - w**2 * QUARTER["axle_mass"]], axis=1) / z[:, None]
+    got = np.asarray(vb.contact_point_transfer(car, f))
+    assert got.shape == (5, 1, 2)
+    np.testing.assert_allclose(got[:, 0, :], truth, rtol=0, atol=64 * EPS * np.abs(truth).max())
+
+
+@pytest.mark.parametrize("vehicle", [vb.HalfCar(**HC_VEHICLE), vb.QuarterCar(**QUARTER)], ids=["half", "quarter"])
+def test_the_time_domain_recovery_realises_the_transfer_function_to_second_order(vehicle):
+    # A harmonic of every DOF at f: past the start the recovered contact acceleration is Re(H(ω) e^{iωt}) up to the
+    # second differences' and the trapezoid's O((ω dt)²), so halving dt divides the error by 4.
+    f, n_dof = 7.0, len(vehicle.dof_names)
+    phase = np.linspace(0.0, 2.0, n_dof)
+    h = np.asarray(vb.contact_point_transfer(vehicle, np.array([f])))[0]  # (n_axles, n_dof)
+    errors = []
+    for dt in (1e-3, 5e-4):
+        t = np.arange(0.0, 1.0, dt)
+        wave = np.exp(1j * (2 * np.pi * f * t[:, None] + phase[None, :]))  # (n_t, n_dof)
+        got = np.asarray(vb.contact_point_acceleration(vehicle, wave.real, dt))
+        truth = (wave @ h.T).real
+        inside = (t > 0.3) & (t < 0.95)  # past 50 tyre time constants, away from the one-sided end formula
+        errors.append(np.abs(got - truth)[inside].max() / np.abs(truth).max())
+    order = np.log2(errors[0] / errors[1])
+    assert 1.9 < order < 2.1, (errors, order)  # 2.000 measured: the next term is O((ω dt)⁴)
+
+
+def test_the_transfer_function_refuses_bad_frequencies_and_full_cars():
+    with pytest.raises(ValueError, match="frequency: must be a 1-D array of finite frequencies >= 0"):
+        vb.contact_point_transfer(vb.HalfCar(**HC_VEHICLE), np.array([-1.0, 2.0]))
+    with pytest.raises(ValueError, match="its 4 tyres carry 3 rigid-body motions"):
+        vb.contact_point_transfer(vb.FullCar(**FULL), np.array([1.0]))

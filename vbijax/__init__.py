@@ -82,6 +82,6 @@ from ._two_track import TwoTrackRoad, isotropic_coherence, iso8608_tracks  # noq
 __all__ += ["bending_moment", "shear_force", "TwoTrackRoad", "isotropic_coherence", "iso8608_tracks"]
 
 # The contact-point response, from a vehicle's accelerations.
-from ._contact_point import contact_point_acceleration, tyre_forces  # noqa: E402
+from ._contact_point import contact_point_acceleration, contact_point_transfer, tyre_forces  # noqa: E402
 
-__all__ += ["contact_point_acceleration", "tyre_forces"]
+__all__ += ["contact_point_acceleration", "contact_point_transfer", "tyre_forces"]

@@ -25,6 +25,16 @@ the contact-point response of Y. B. Yang et al. (2018, "Contact-point response
 for modal identification of bridges by a moving test vehicle", *Int. J. Struct.
 Stab. Dyn.* 18(5)), there for a single-DOF vehicle,
 ü_c = ü_v + (m_v/k_v)·d⁴u_v/dt⁴: here for any statically determinate linear vehicle.
+
+In the frequency domain (``e^{iωt}``) the map from the DOFs' accelerations to
+the contact points' is, per frequency, the matrix
+
+    H(ω) = L − ω² (k_t + iω c_t)⁻¹ G M_v,   G = (L R)⁻ᵀ Rᵀ,
+
+(``contact_point_transfer``): the transfer function of ``ü_c = L ÿ + s̈``
+with ``s̈ = P̈/(k_t + c_t d/dt)``. It is what lets a likelihood weight the
+contact-point response by its own, coloured, noise: white noise of level σ_d
+on DOF d becomes noise of cross-spectral matrix ``H diag(σ²) Hᴴ``.
 """
 
 from __future__ import annotations
@@ -73,6 +83,30 @@ def _balance(vehicle, lin) -> tuple[np.ndarray, np.ndarray]:
                          f"carry them one to one (a statically determinate vehicle: a quarter or half car), "
                          f"not for a {type(vehicle).__name__}")
     return np.linalg.solve(carried.T, rigid.T), np.asarray(lin.mass, float)
+
+
+def contact_point_transfer(vehicle, frequency: Float[ArrayLike, " n_f"]) -> Float[Array, "n_f n_axles n_vehicle_dof"]:
+    """The contact-point response's transfer function ``H(ω)`` (module docstring), complex: m/s² of a
+    contact point per unit acceleration of a DOF (m/s², or rad/s² for a rotation).
+
+    ``frequency`` (n_f,) in Hz, ≥ 0; returns (n_f, n_axles, n_dof) in the
+    vehicle's axle and DOF order: the spectrum of the contact points'
+    acceleration is ``H(2πf) Â(f)`` for the DOFs' spectrum ``Â``. The exact
+    (continuous-time) map; ``contact_point_acceleration`` realises it with
+    second differences and the trapezoidal rule, within O((ω dt)²). Needs a
+    statically determinate vehicle (``tyre_forces``).
+    """
+    lin = _linear(vehicle)
+    f = np.asarray(frequency, float)
+    if f.ndim != 1 or not np.all(np.isfinite(f)) or np.any(f < 0):
+        raise ValueError(f"frequency: must be a 1-D array of finite frequencies >= 0 (Hz), got shape {f.shape}")
+    gain, mass = _balance(vehicle, lin)
+    omega = 2.0 * np.pi * f
+    k = np.asarray(lin.tyre_stiffness, float)
+    c = np.asarray(lin.tyre_damping, float)
+    through = omega[:, None] ** 2 / (k[None, :] + 1j * omega[:, None] * c[None, :])  # (n_f, n_axles)
+    h = np.asarray(lin.contact_matrix, float)[None] - through[:, :, None] * (gain @ mass)[None]
+    return jnp.asarray(h)
 
 
 def _check_acceleration(vehicle, lin, acceleration):
