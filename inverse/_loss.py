@@ -15,6 +15,25 @@ likelihood of the band-limited data. Limiting the band discards frequencies
 where the identification model is known to be inaccurate (e.g. the
 numerically damped axle-hop resonances at a coarse time step).
 
+With ``Misfit(response="contact")`` a pass is compared through the
+contact-point response of its axles instead (``vbijax.contact_point_transfer``,
+``H(f)`` of the nominal vehicle): per interior DFT bin, ``z_j = H(f_j) r̂_j`` of
+the orthonormal coefficients ``r̂_j`` of the unweighted DOF residual (every DOF
+recorded), whitened by the Cholesky factor of its own noise covariance,
+
+    ε̂_j = C_j⁻¹ z_j,   C_j C_jᴴ = H(f_j) diag(σ²) H(f_j)ᴴ,
+
+its real and imaginary parts the rows. For white DOF noise ``r̂_j`` is
+circular with covariance ``2 diag(σ²)``, so each row is again N(0, 1) and
+independent of the others: the exact likelihood of the contact-point
+response, without the periodic (Whittle) approximation, because the map acts
+on the DFT coefficients themselves. The contact points move with the deck and
+the road under the wheels, nearly apart from the suspension (Yang et al.
+2018), which is what this response is for: ``H`` holds the masses and tyres,
+not the suspension's springs and dampers. The noise of a contact point grows
+as ``ω² m/k_t`` above the vehicle's axle-hop frequencies, and the whitening
+weights those bins down accordingly.
+
 The objective adds the damage ``inverse.Regularisation`` and the
 whitened priors of the vehicle and road unknowns (``½‖η‖²``, ``½‖ρ‖²``).
 """
@@ -47,15 +66,24 @@ class Misfit:
     ``domain``: ``"time"`` (sample by sample) or ``"frequency"`` (orthonormal
     DFT coefficients inside ``band``). ``band``: (f_low, f_high) in Hz,
     ``None`` for everything up to the Nyquist frequency (only used in the
-    frequency domain).
+    frequency domain). ``response``: ``"vehicle"`` (the recorded channels
+    themselves) or ``"contact"`` (the contact-point response of every axle,
+    from records of every DOF of a statically determinate vehicle; frequency
+    domain, interior bins: module docstring).
     """
 
     domain: str = "time"
     band: tuple[float, float] | None = None
+    response: str = "vehicle"
 
     def __post_init__(self):
         if self.domain not in ("time", "frequency"):
             raise ValueError(f"misfit: domain must be 'time' or 'frequency', got {self.domain!r}")
+        if self.response not in ("vehicle", "contact"):
+            raise ValueError(f"misfit: response must be 'vehicle' or 'contact', got {self.response!r}")
+        if self.response == "contact" and self.domain != "frequency":
+            raise ValueError("misfit: response 'contact' is compared per DFT bin (its noise is coloured); "
+                             "give domain='frequency'")
         if self.band is not None:
             try:
                 lo, hi = (float(b) for b in self.band)
@@ -78,6 +106,15 @@ class Misfit:
         interior = one_sided == 2.0
         return np.flatnonzero(keep), np.flatnonzero(keep & interior), w
 
+    def interior_bins(self, n: int, dt: float):
+        """Kept DFT bins strictly between 0 and Nyquist (each with a real and an imaginary part) and their
+        orthonormal weights √(2/n): ``(bins, w)``."""
+        _, im, w = self.bins(n, dt)
+        if im.size == 0:
+            raise ValueError(f"band: {self.band!r} Hz holds no DFT bin between 0 and the Nyquist frequency "
+                             f"{0.5 / dt:g} Hz of a {n * dt:.3g} s record (the contact-point response uses those)")
+        return im, w[im]
+
     def transform(self, residual: Float[ArrayLike, "n_t n_ch"], dt: float) -> Float[Array, "m n_ch"]:
         """``residual`` (n, n_ch) in the misfit's domain: (m, n_ch)."""
         if self.domain == "time":
@@ -86,6 +123,10 @@ class Misfit:
         re, im, w = self.bins(n, dt)
         spec = jnp.fft.rfft(residual, axis=0)
         return jnp.concatenate([spec.real[re] * w[re, None], spec.imag[im] * w[im, None]], axis=0)
+
+
+#: Real or imaginary part of a per-bin map from a pass's channels to its axles' contact points.
+ContactMap = Float[ArrayLike, "_n_bins _n_axles _n_ch"]
 
 
 class PassInfo(NamedTuple):
@@ -109,7 +150,7 @@ class PassInfo(NamedTuple):
 @partial(
     jax.tree_util.register_dataclass,
     data_fields=["beam", "vehicles", "road", "records", "sigmas", "basis", "vehicle_nominal", "road_stations",
-                 "sparsity", "discrepancy"],
+                 "sparsity", "discrepancy", "contact_transfer", "contact_whitening"],
     meta_fields=["passes", "groups", "misfit", "regularisation", "vehicle_estimate", "road_estimate", "dt",
                  "n_modes", "integrator", "contact", "noise_known"],
 )
@@ -128,7 +169,13 @@ class Problem:
     recompiling; ``noise_known`` per pass, whether its noise levels were
     given (not estimated from the record; empty: none given);
     ``discrepancy``: an ``inverse.DiscrepancyLevel`` (its PSDs are leaves)
-    or ``None``, see ``residual_blocks``. Static:
+    or ``None``, see ``residual_blocks``; ``contact_transfer`` per pass
+    ``(Re H, Im H)`` (n_bins, n_axles, n_ch) of the nominal vehicle at the
+    misfit's interior bins, its columns in the record's channel order, and
+    ``contact_whitening`` its whitened map ``(Re, Im)`` of ``C⁻¹H`` at the
+    pass's noise levels (``contact_whitening``), for
+    ``Misfit(response="contact")`` (``None`` otherwise; change the noise
+    levels with ``with_noise``, which keeps the two consistent). Static:
     ``passes`` (``PassInfo``), ``groups`` (passes simulated together,
     see ``simulate``), ``misfit``, ``regularisation``, the estimate specs,
     model ``dt`` (s), ``n_modes``, integrator and contact law.
@@ -155,6 +202,17 @@ class Problem:
     sparsity: Float[ArrayLike, " n_elements"] | None = None
     noise_known: tuple[bool, ...] = ()
     discrepancy: DiscrepancyLevel | None = None
+    contact_transfer: tuple[tuple[ContactMap, ContactMap], ...] | None = None
+    contact_whitening: tuple[tuple[ContactMap, ContactMap], ...] | None = None
+
+    def with_noise(self, sigmas) -> Problem:
+        """This problem with the noise levels ``sigmas`` (per pass, (n_ch,)), the contact-point response's
+        whitening recomputed from them."""
+        sigmas = tuple(jnp.asarray(s) for s in sigmas)
+        if self.contact_transfer is None:
+            return dataclasses.replace(self, sigmas=sigmas)
+        whitening = contact_whitening(self.contact_transfer, sigmas)
+        return dataclasses.replace(self, sigmas=sigmas, contact_whitening=whitening)
 
     # --------------------------------------------------------- unknowns
     def natural_from_free(self, params: dict) -> dict:
@@ -242,12 +300,33 @@ class Problem:
 
     def misfit_rows(self, info: PassInfo) -> int:
         """Rows per channel of a pass's residual block: its samples, or its spectral coefficients."""
+        if self.misfit.response == "contact":
+            return 2 * self.misfit.interior_bins(info.n, self.dt * info.stride)[0].size
         return self.misfit.transform(np.zeros((info.n, len(info.channels))), self.dt * info.stride).shape[0]
 
+    def n_columns(self, info: PassInfo) -> int:
+        """Columns of a pass's residual block: its recorded channels, or its axles' contact points."""
+        return len(self.channel_names(info))
+
     def channel_names(self, info: PassInfo) -> list[str]:
-        """The DOF names of a pass's recorded channels."""
+        """The names of a pass's residual columns: the recorded DOFs, or ``contact_<axle DOF>`` per axle for
+        the contact-point response (the DOF each tyre bears on)."""
         names = self.vehicles[info.vehicle].dof_names
+        if self.misfit.response == "contact":
+            tyres = np.asarray(self.vehicles[info.vehicle].as_linear().contact_matrix, float)
+            return [f"contact_{names[int(np.argmax(np.abs(row)))]}" for row in tyres]
         return [names[c] for c in info.channels]
+
+    def contact_block(self, residual: Float[Array, "n n_ch"], info: PassInfo, whitening) -> Float[Array, "m n_axles"]:
+        """A pass's contact-point residual whitened by its own noise (module docstring): (2·n_bins, n_axles).
+
+        ``residual`` (n, n_ch) the unweighted DOF residual; ``whitening`` the
+        pass's ``(Re, Im)`` of ``C⁻¹H`` (``contact_whitening``).
+        """
+        bins, w = self.misfit.interior_bins(info.n, self.dt * info.stride)
+        spec = jnp.fft.rfft(residual, axis=0)[bins] * jnp.asarray(w)[:, None]
+        white = jnp.einsum("bac,bc->ba", jnp.asarray(whitening[0]) + 1j * jnp.asarray(whitening[1]), spec)
+        return jnp.concatenate([white.real, white.imag], axis=0)
 
     def residual_blocks(self, nat: dict) -> tuple[Float[Array, "_m _n_ch"], ...]:
         """Weighted residuals per pass in the misfit's domain: tuple of (m_i, n_ch_i).
@@ -258,8 +337,11 @@ class Problem:
         ``√(σ² + D(f)·f_s/2)`` instead of ``σ`` (``inverse._discrepancy``).
         """
         out = []
-        for model, rec, sig, info in zip(self.simulate(nat), self.records, self.sigmas, self.passes):
+        for i, (model, rec, sig, info) in enumerate(zip(self.simulate(nat), self.records, self.sigmas, self.passes)):
             dt = self.dt * info.stride
+            if self.misfit.response == "contact":
+                out.append(self.contact_block(model - rec, info, self.contact_whitening[i]))
+                continue
             if self.discrepancy is None:
                 out.append(self.misfit.transform((model - rec) / sig, dt))
                 continue
@@ -280,6 +362,19 @@ class Problem:
             if key in nat:
                 out = out + 0.5 * jnp.sum(nat[key] ** 2)
         return out
+
+
+def contact_whitening(transfer, sigmas) -> tuple:
+    """Per pass ``(Re, Im)`` of ``C⁻¹H`` (n_bins, n_axles, n_ch), ``C Cᴴ = H diag(σ²) Hᴴ`` per bin (module
+    docstring), from each pass's ``(Re H, Im H)`` and noise levels σ (n_ch,). Computed once, in NumPy: it is
+    constant through a fit."""
+    out = []
+    for (re, im), sig in zip(transfer, sigmas):
+        h = np.asarray(re) + 1j * np.asarray(im)
+        cov = np.einsum("bac,c,bdc->bad", h, np.asarray(sig, float) ** 2, h.conj())
+        white = np.linalg.solve(np.linalg.cholesky(cov), h)
+        out.append((white.real.copy(), white.imag.copy()))
+    return tuple(out)
 
 
 def pass_groups(passes, vehicles) -> tuple:

@@ -33,6 +33,15 @@ def noise_residuals(problem: Problem, nat: dict):
     return dataclasses.replace(problem, discrepancy=None).residual_blocks(nat)
 
 
+def check_channel_units(problem: Problem) -> None:
+    """Refuse the contact-point response, whose whitened columns have no noise level of their own to scale a
+    discrepancy by (``inverse._loss``)."""
+    if problem.misfit.response == "contact":
+        raise ValueError("discrepancy: the model discrepancy is estimated per recorded channel against its noise "
+                         "level; the contact-point response (Misfit(response='contact')) is weighted by the DOFs' "
+                         "noise through its transfer function instead; give discrepancy=None")
+
+
 def with_discrepancy(problem: Problem, settings: Discrepancy | None = None) -> Problem:
     """``problem`` with its model-discrepancy leaves, zero, on the bands of ``settings`` (no simulation).
 
@@ -42,6 +51,7 @@ def with_discrepancy(problem: Problem, settings: Discrepancy | None = None) -> P
     not the problem's structure. ``inverse.identify`` does so.
     """
     settings = checked("discrepancy", settings, Discrepancy, Discrepancy())
+    check_channel_units(problem)
     spectral = Misfit("frequency", problem.misfit.band)
     names = [problem.channel_names(info) for info in problem.passes]
     freqs = [coefficient_frequencies(spectral, info.n, problem.dt * info.stride) for info in problem.passes]
@@ -77,7 +87,7 @@ def _fits_the_noise(problem: Problem, result: Fit, settings: Discrepancy) -> boo
     """
     nat = problem.natural_from_free(result.free)
     chi2 = 2.0 * (result.value - float(problem.penalty(nat)))
-    n = sum(problem.misfit_rows(info) * len(info.channels) for info in problem.passes)
+    n = sum(problem.misfit_rows(info) * problem.n_columns(info) for info in problem.passes)
     return chi2 / n <= 1.0 + settings.significance * np.sqrt(2.0 / n)
 
 
@@ -94,6 +104,7 @@ def fit_discrepancy(problem: Problem, result: Fit, settings: Discrepancy | None 
     residuals.
     """
     settings = checked("discrepancy", settings, Discrepancy, Discrepancy())
+    check_channel_units(problem)
     active = problem.discrepancy is not None and problem.discrepancy.active
     if not active and _fits_the_noise(problem, result, settings):
         return problem, result

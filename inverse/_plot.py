@@ -109,7 +109,7 @@ def plot_residual_spectrum(result, pass_index: int = 0, ax=None, smooth: int = 8
     smooth = check_int("smooth", smooth, 1)
     f, p = spectra[pass_index]
     info = result.problem.passes[pass_index]
-    names = result.problem.vehicles[info.vehicle].dof_names
+    names = result.problem.channel_names(info)
     plt = _plt()
     if ax is None:
         fig, ax = plt.subplots(figsize=(7, 3.2), constrained_layout=True)
@@ -117,8 +117,8 @@ def plot_residual_spectrum(result, pass_index: int = 0, ax=None, smooth: int = 8
         fig = ax.figure
     m = (f.size // smooth) * smooth
     fs = f[:m].reshape(-1, smooth).mean(axis=1)
-    for c, j in enumerate(info.channels):
-        ax.semilogy(fs, p[:m, c].reshape(-1, smooth).mean(axis=1), lw=0.9, label=names[j])
+    for c, name in enumerate(names):
+        ax.semilogy(fs, p[:m, c].reshape(-1, smooth).mean(axis=1), lw=0.9, label=name)
     ax.axhline(1.0, color="k", lw=0.8, ls="--", label="noise level")
     ax.set(xlabel="frequency (Hz)", ylabel="whitened residual power",
            title=f"pass {pass_index} ({info.speed:g} m/s): residual spectrum")

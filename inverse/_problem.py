@@ -18,7 +18,7 @@ import numpy as np
 
 import vbijax as vb
 
-from ._loss import Misfit, PassInfo, Problem, pass_groups
+from ._loss import Misfit, PassInfo, Problem, contact_whitening, pass_groups
 from ._measurement import Measurement
 from ._observation import default_model_step, logger_taps
 from ._parametrisation import DamageBasis, Regularisation, damage_lines
@@ -187,6 +187,24 @@ def _passes(measurements, items, index, dt: float, length: float, misfit: Misfit
     return passes, records, sigmas, known
 
 
+def _contact_transfer(passes, vehicles, dt: float, misfit: Misfit):
+    """Per pass ``(Re H, Im H)`` (n_bins, n_axles, n_ch) of its vehicle's contact-point transfer function at
+    the misfit's interior bins, columns in the record's order (``Misfit(response="contact")``); each pass
+    must record every DOF."""
+    out = []
+    for i, info in enumerate(passes):
+        vehicle = vehicles[info.vehicle]
+        names = tuple(vehicle.dof_names)
+        if sorted(info.channels) != list(range(len(names))):
+            raise ValueError(f"measurements[{i}].channels: the contact-point response needs a record of every DOF "
+                             f"of the {type(vehicle).__name__} {names}; got {tuple(names[c] for c in info.channels)}")
+        bins, _ = misfit.interior_bins(info.n, dt * info.stride)
+        f = np.fft.rfftfreq(info.n, dt * info.stride)[bins]
+        h = np.asarray(vb.contact_point_transfer(vehicle, f))[:, :, np.asarray(info.channels)]
+        out.append((h.real.copy(), h.imag.copy()))
+    return tuple(out)
+
+
 def _damage_basis(basis, beam) -> DamageBasis:
     if basis is None:
         return DamageBasis.elements(beam)
@@ -262,7 +280,10 @@ def build_problem(
     factors in (0.05, 1]); ``regularisation`` (default
     ``DEFAULT_REGULARISATION``); ``vehicle_estimate``: an
     ``inverse.VehicleEstimate`` or ``None``; ``model``: ``ModelSettings``;
-    ``misfit``: ``inverse.Misfit`` (default: time domain). Every input is
+    ``misfit``: ``inverse.Misfit`` (default: time domain; with
+    ``response="contact"`` every pass records every DOF, and the contact
+    points' transfer function is that of the nominal vehicle, also under a
+    ``vehicle_estimate``). Every input is
     checked here, before anything is traced.
     """
     vb.require_x64("identify")
@@ -286,6 +307,7 @@ def build_problem(
     known_road, road_estimate, stations = _road(road, measurements, items, length, max_offset,
                                                 not isinstance(beam, vb.Beam))
     nominal = None if vehicle_estimate is None else np.stack([vehicle_estimate.nominal(v) for v in uniq])
+    transfer = _contact_transfer(passes, uniq, dt, misfit) if misfit.response == "contact" else None
     return Problem(
         beam=beam, vehicles=tuple(uniq), road=known_road, records=tuple(records), sigmas=tuple(sigmas),
         basis=basis, vehicle_nominal=nominal, road_stations=stations, passes=tuple(passes),
@@ -293,4 +315,5 @@ def build_problem(
         vehicle_estimate=vehicle_estimate, road_estimate=road_estimate, dt=dt, n_modes=n_modes,
         integrator=model.integrator, contact=model.contact,
         sparsity=jnp.asarray(regularisation.sparsity(n_lines * beam.n_elements)), noise_known=tuple(known),
+        contact_transfer=transfer, contact_whitening=None if transfer is None else contact_whitening(transfer, sigmas),
     )

@@ -10,7 +10,11 @@ normalised so that white noise at the stated level has ``E[p_j] = 1`` in every
 bin (``p_j ~ χ²₂/2`` inside the band). By Parseval the mean of ``p`` with the
 one-sided weights (1 at f = 0 and at Nyquist, 2 between) over ``n`` equals
 χ²/datum. Bins far above 1 show the frequencies the model does not explain
-(model error, an unknown road's band, a wrong noise level).
+(model error, an unknown road's band, a wrong noise level). For the
+contact-point response (``Misfit(response="contact")``) the spectrum is that
+of its whitened columns at the misfit's interior bins, ``p_j = |ε̂_j|²/2`` of
+the complex whitened coefficient (``inverse._loss``), again 1 on average for
+noise alone.
 """
 
 from __future__ import annotations
@@ -50,8 +54,22 @@ def residual_spectra(result) -> list:
     """
     problem = require_problem(result).problem
     nat = {k: np.asarray(v) for k, v in result.params.items()}
+    if problem.misfit.response == "contact":
+        return _contact_spectra(problem, nat)
     out = []
     for model, rec, sig, info in zip(problem.simulate(nat), problem.records, problem.sigmas, problem.passes):
         eps = (np.asarray(model) - np.asarray(rec)) / np.asarray(sig)
         out.append(periodogram(eps, problem.dt * info.stride))
+    return out
+
+
+def _contact_spectra(problem, nat: dict) -> list:
+    """``residual_spectra`` of the contact-point response: its whitened columns at the interior bins."""
+    out = []
+    for block, info in zip(problem.residual_blocks(nat), problem.passes):
+        dt = problem.dt * info.stride
+        bins, _ = problem.misfit.interior_bins(info.n, dt)
+        b = np.asarray(block)
+        re, im = b[:bins.size], b[bins.size:]
+        out.append((np.fft.rfftfreq(info.n, dt)[bins], 0.5 * (re**2 + im**2)))
     return out

@@ -376,7 +376,7 @@ def _checked_options(result, n_samples, n_warmup, n_chains, max_tree_depth, leve
 def _target(result) -> Whitened:
     """The whitened log posterior the chains sample: the softplus-scaled damage weights and the other
     unknowns about the optimum, preconditioned by the Laplace covariance (module docstring)."""
-    problem = dataclasses.replace(result.problem, sigmas=tuple(jnp.asarray(s) for s in result.noise))
+    problem = result.problem.with_noise(result.noise)
     nat = {k: jnp.asarray(v) for k, v in result.params.items()}
     sd = result.posterior.slices["damage"]
     cov = _preconditioner(problem, nat, np.asarray(result.posterior.covariance), sd)

@@ -95,8 +95,9 @@ def gauss_newton(problem: Problem, nat: dict, rescale=None):
     ``rescale``: per pass, whether to re-estimate its noise from the
     residuals (``None``: no pass). Returns ``(H, slices, noise_scale, G, chi2)``
     with ``slices`` name → slice of the flat unknowns, ``noise_scale`` per
-    pass (n_ch,), ``G = ∂f/∂u`` (n_elements, n_basis) and ``chi2`` per pass
-    the mean squared weighted residual of each channel (n_ch,), before any rescaling.
+    pass (n_ch,) of its recorded channels' noise levels, ``G = ∂f/∂u``
+    (n_elements, n_basis) and ``chi2`` per pass the mean squared weighted
+    residual of each column (``Problem.n_columns``), before any rescaling.
     """
     r, jac, hess, g = _linearise(problem, nat)
     r = np.asarray(r)
@@ -112,14 +113,17 @@ def gauss_newton(problem: Problem, nat: dict, rescale=None):
     scale_rows = np.ones(r.size)
     noise_scale, chi2 = [], []
     start = 0
+    if any(rescale) and problem.misfit.response == "contact":
+        raise ValueError("rescale: the contact-point response is weighted by the DOFs' noise levels through its "
+                         "transfer function; they are not re-estimated from its residuals")
     for info, do in zip(problem.passes, rescale):
-        n_ch = len(info.channels)
+        n_ch = problem.n_columns(info)
         m = problem.misfit_rows(info)
         block = r[start:start + m * n_ch].reshape(m, n_ch)
         s = np.sqrt(np.mean(block**2, axis=0)) if do else np.ones(n_ch)
         s = np.where(s > 0, s, 1.0)
         scale_rows[start:start + m * n_ch] = np.tile(1.0 / s, m)
-        noise_scale.append(s)
+        noise_scale.append(s if do else np.ones(len(info.channels)))  # per recorded channel's noise level
         chi2.append(np.mean(block**2, axis=0))
         start += m * n_ch
     j = j * scale_rows[:, None]
@@ -139,13 +143,14 @@ def laplace(problem: Problem, nat: dict, *, level: float = 0.9, rescale=None) ->
 
     ``rescale``: per pass, whether to re-estimate its noise from the
     residuals (default: every pass whose noise levels were estimated from
-    its record, ``Problem.noise_known``).
+    its record, ``Problem.noise_known``; none for the contact-point response).
     """
     if not 0.0 < level < 1.0:
         raise ValueError(f"level: must lie in (0, 1), got {level!r}")
     if rescale is None:
         known = problem.noise_known or (False,) * len(problem.passes)
-        rescale = tuple(not k for k in known)
+        # The contact-point response's weights are the DOFs' levels through H: nothing to rescale per column.
+        rescale = tuple(not k and problem.misfit.response != "contact" for k in known)
     rescale = tuple(rescale)
     h, slices, noise_scale, g, chi2 = gauss_newton(problem, nat, rescale)
     w, v = np.linalg.eigh(h)

@@ -19,7 +19,7 @@ SMALL_BEAM = dict(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, dampin
 
 def _problem():
     ns = types.SimpleNamespace(passes=(PassInfo(10.0, 0, (0, 1), 100, 3.0), PassInfo(12.0, 0, (0, 2), 100, 2.5)),
-                               vehicles=(vb.HalfCar(**HC_VEHICLE),), discrepancy=None)
+                               vehicles=(vb.HalfCar(**HC_VEHICLE),), discrepancy=None, misfit=inverse.Misfit())
     ns.channel_names = lambda info: inverse.Problem.channel_names(ns, info)
     return ns
 
