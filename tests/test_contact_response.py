@@ -108,3 +108,27 @@ def test_identification_through_the_contact_points_finds_the_zone(hc_vehicle):
         np.testing.assert_allclose(chi2, 1.0, atol=0.2)
     f, p = inverse.residual_spectra(result)[0]
     assert p.shape == (f.size, 2) and np.mean(p) == pytest.approx(np.mean(result.chi2_per_channel[0]), rel=1e-9)
+
+
+def test_the_contact_response_weighs_passes_in_lanes_on_a_deck(hc_vehicle):
+    # A half car in each lane of a three-girder deck, every DOF recorded with 2 % noise: at the true damage of
+    # girder 0 the whitened contact residual is the noise (χ²/datum 1 within the model's own small error, the
+    # data having every mode), at the healthy deck it is not.
+    from test_deck_identify import _deck
+
+    deck = _deck()
+    car = dataclasses.replace(hc_vehicle, front_distance=2.0, rear_distance=2.0)
+    truth = np.asarray(deck.zone_factors(girder=0, start=4.0, end=8.0, loss=0.3))
+    data = [inverse.synthetic_measurement(deck, car, 10.0, 2e-3, factors=truth, channels=None, noise=0.02,
+                                          key=jax.random.PRNGKey(i), known_noise=True, lane_offset=lane)
+            for i, lane in enumerate((0.75, -0.75))]
+    problem = inverse.build_problem(deck, car, data, model=MODEL, misfit=CONTACT)
+    girder_loss = 1.0 - truth[:18]  # the damage field's 3 × 6 girder elements (transverse members last)
+
+    def chi2(loss):
+        return [np.mean(np.asarray(b) ** 2, axis=0) for b in problem.residual_blocks({"damage": loss})]
+
+    at_truth, healthy = chi2(girder_loss), chi2(np.zeros_like(girder_loss))
+    for fit, off in zip(at_truth, healthy):  # measured: 0.88–1.13 at the truth, 5.6–63 healthy
+        np.testing.assert_allclose(fit, 1.0, atol=0.25)
+        assert np.all(off > 3.0)
