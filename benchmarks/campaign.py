@@ -113,7 +113,7 @@ def case_details(result, records) -> dict:
         "chi2_noise_alone": None if result.chi2_noise_per_channel is None
         else [np.round(c, 2).tolist() for c in result.chi2_noise_per_channel],
         "discrepancy_rms": None if disc is None else {c: disc.rms(c) for c in disc.channels},
-        "model_dt": result.problem.dt,
+        "model_dt": result.problem.dt, "model_extrapolated": result.problem.extrapolate,
         "warnings": list(result.warnings),
     }
 

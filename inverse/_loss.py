@@ -135,7 +135,9 @@ class PassInfo(NamedTuple):
     samples ``n``, the model's run time (s), the record's step in model steps
     ``stride`` and the logger's filter ``taps`` on the model grid (``None``:
     point samples), see ``inverse._observation``; ``lane_offset`` (m) the
-    y of the vehicle's centre line on a deck."""
+    y of the vehicle's centre line on a deck; ``coarse_taps`` the logger's
+    filter on the grid ``2·dt`` of the extrapolated model's second run
+    (``Problem.extrapolate``; its stride is ``stride/2``)."""
 
     speed: float
     vehicle: int
@@ -145,6 +147,7 @@ class PassInfo(NamedTuple):
     stride: int = 1
     taps: tuple[float, ...] | None = None
     lane_offset: float = 0.0
+    coarse_taps: tuple[float, ...] | None = None
 
 
 @partial(
@@ -152,7 +155,7 @@ class PassInfo(NamedTuple):
     data_fields=["beam", "vehicles", "road", "records", "sigmas", "basis", "vehicle_nominal", "road_stations",
                  "sparsity", "discrepancy", "contact_transfer", "contact_whitening"],
     meta_fields=["passes", "groups", "misfit", "regularisation", "vehicle_estimate", "road_estimate", "dt",
-                 "n_modes", "integrator", "contact", "noise_known"],
+                 "n_modes", "integrator", "contact", "noise_known", "extrapolate"],
 )
 @dataclasses.dataclass(frozen=True)
 class Problem:
@@ -178,7 +181,9 @@ class Problem:
     levels with ``with_noise``, which keeps the two consistent). Static:
     ``passes`` (``PassInfo``), ``groups`` (passes simulated together,
     see ``simulate``), ``misfit``, ``regularisation``, the estimate specs,
-    model ``dt`` (s), ``n_modes``, integrator and contact law.
+    model ``dt`` (s), ``n_modes``, integrator and contact law, and
+    ``extrapolate``: the model's response is the Richardson extrapolation of
+    runs at ``dt`` and ``2·dt`` (``simulate``).
     """
 
     beam: vb.Beam | vb.Grillage
@@ -204,6 +209,7 @@ class Problem:
     discrepancy: DiscrepancyLevel | None = None
     contact_transfer: tuple[tuple[ContactMap, ContactMap], ...] | None = None
     contact_whitening: tuple[tuple[ContactMap, ContactMap], ...] | None = None
+    extrapolate: bool = False
 
     def with_noise(self, sigmas) -> Problem:
         """This problem with the noise levels ``sigmas`` (per pass, (n_ch,)), the contact-point response's
@@ -271,6 +277,13 @@ class Problem:
         group's longest crossing: one scan instead of one per pass, several
         times faster to run and to compile. Samples after a pass's own
         crossing are simply not compared.
+
+        With ``extrapolate`` each group also runs at ``2·dt`` and the response
+        is ``(4·â(dt) − â(2dt))/3`` of the two logged records: Richardson's
+        extrapolation, which cancels the leading ``dt²`` term of a second-order
+        integrator's error (HHT-α, Newmark's average acceleration), at 1.5× the
+        cost of the run at ``dt`` (Richardson 1911; Hairer, Nørsett & Wanner,
+        *Solving ODEs I*, §II.9).
         """
         beam = self.bridge(nat)
         vehicles = self.vehicle_models(nat)
@@ -287,15 +300,22 @@ class Problem:
             # One lane for the group enters as a constant (every beam's case); several are mapped.
             lane, lane_axis = (lanes[0], None) if len(set(lanes)) == 1 else (jnp.asarray(lanes), 0)
 
-            def run(speed, vehicle, lane):
-                return vb.simulate(beam, vehicle, speed=speed, dt=self.dt, road=road, integrator=self.integrator,
+            def run(speed, vehicle, lane, dt):
+                return vb.simulate(beam, vehicle, speed=speed, dt=dt, road=road, integrator=self.integrator,
                                    contact=self.contact, duration=duration, n_modes=self.n_modes,
                                    lane_offset=lane).vehicle_acceleration
 
-            acc = jax.vmap(run, in_axes=(0, axis, lane_axis))(speeds, veh, lane)
+            acc = jax.vmap(partial(run, dt=self.dt), in_axes=(0, axis, lane_axis))(speeds, veh, lane)
+            coarse = None
+            if self.extrapolate:
+                coarse = jax.vmap(partial(run, dt=2.0 * self.dt), in_axes=(0, axis, lane_axis))(speeds, veh, lane)
             for j, i in enumerate(members):
                 info = self.passes[i]
-                out[i] = observe(acc[j][:, np.asarray(info.channels)], info.taps, info.stride, info.n)
+                cols = np.asarray(info.channels)
+                out[i] = observe(acc[j][:, cols], info.taps, info.stride, info.n)
+                if coarse is not None:
+                    half = observe(coarse[j][:, cols], info.coarse_taps, info.stride // 2, info.n)
+                    out[i] = (4.0 * out[i] - half) / 3.0
         return tuple(out)
 
     def misfit_rows(self, info: PassInfo) -> int:

@@ -18,7 +18,9 @@ The default model step (``default_model_step``) is chosen for accuracy: the
 largest step that divides every record's step and keeps the accumulated
 phase error of the vehicle's highest mode over the longest crossing,
 ``|ω̄ − ω|·T``, within ``PHASE_DRIFT`` rad (``ω̄`` the frequency the
-integrator reproduces, ``vbijax.HHT.frequency_error``).
+integrator reproduces, ``vbijax.HHT.frequency_error``); for a model that
+extrapolates in the step (``inverse.ModelSettings.extrapolate``), the largest
+whose double divides every record's step too.
 """
 
 from __future__ import annotations
@@ -68,20 +70,23 @@ def common_step(steps) -> Fraction:
     return Fraction(numerator, math.lcm(*(f.denominator for f in fractions)))
 
 
-def default_model_step(record_steps, highest_frequency: float, duration: float, integrator) -> float:
+def default_model_step(record_steps, highest_frequency: float, duration: float, integrator, pair: bool = False
+                       ) -> float:
     """The default model step (s): the largest that divides every record step and keeps the phase drift bound.
 
     ``record_steps`` (s) of the records; ``highest_frequency`` (Hz) of the
     vehicles' modes on rigid ground; ``duration`` (s) of the longest
     crossing; ``integrator`` the time integrator (module docstring).
+    ``pair``: twice the step must divide every record step too (the
+    Richardson pair of ``ModelSettings.extrapolate``).
     """
     base = common_step(record_steps)
     omega = 2.0 * math.pi * float(highest_frequency)
-    for k in range(1, 65):
+    for k in range(2 if pair else 1, 129 if pair else 65, 2 if pair else 1):
         dt = float(base / k)
         if abs(integrator.frequency_error(omega * dt)) * omega * duration <= PHASE_DRIFT:
             return dt
-    warnings.warn(f"dt: even {dt:.3g} s (1/64 of the records' common step) drifts the phase of the vehicle's "
+    warnings.warn(f"dt: even {dt:.3g} s ({base / dt:.0f}th of the records' common step) drifts the phase of the vehicle's "
                   f"{highest_frequency:.3g} Hz mode by more than {PHASE_DRIFT} rad over {duration:.3g} s; using it",
                   RuntimeWarning, stacklevel=3)
     return dt

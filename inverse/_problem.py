@@ -51,13 +51,21 @@ class ModelSettings:
     ``vbijax.simulate`` (``vbijax.auto_n_modes`` at the model step), with
     the static correction for the modes left out; ``None`` keeps all modes.
     ``integrator`` (default ``vbijax.HHT()``) and ``contact`` (default
-    ``vbijax.LinearContact()``) as in ``vbijax.simulate``.
+    ``vbijax.LinearContact()``) as in ``vbijax.simulate``. ``extrapolate``:
+    the model's response is the Richardson extrapolation of runs at ``dt``
+    and ``2·dt`` (``inverse.Problem.simulate``), which cancels the
+    integrator's ``dt²`` error term at 1.5× the cost; every record's step
+    must then be a whole multiple of ``2·dt``, and the default ``dt`` is
+    chosen so. Off by default: on the campaign benchmark it made the model
+    more accurate but the identification's intervals less calibrated (the
+    identification page).
     """
 
     dt: float | None = None
     n_modes: int | str | None = "auto"
     integrator: vb.HHT | vb.Newmark = dataclasses.field(default_factory=vb.HHT)
     contact: vb.LinearContact | vb.SmoothContact = dataclasses.field(default_factory=vb.LinearContact)
+    extrapolate: bool = False
 
     def __post_init__(self):
         if self.dt is not None:
@@ -69,6 +77,8 @@ class ModelSettings:
             vb.check_int("model.n_modes", self.n_modes, 1)
         if not isinstance(self.integrator, (vb.HHT, vb.Newmark)):
             raise ValueError(f"model.integrator: must be a vb.HHT or vb.Newmark, got {type(self.integrator).__name__}")
+        if not isinstance(self.extrapolate, bool):
+            raise ValueError(f"model.extrapolate: must be True or False, got {self.extrapolate!r}")
         if not isinstance(self.contact, (vb.LinearContact, vb.SmoothContact)):
             raise ValueError(f"model.contact: must be a vb.LinearContact or vb.SmoothContact, "
                              f"got {type(self.contact).__name__}")
@@ -84,7 +94,13 @@ class ModelSettings:
             return self.dt
         highest = max(float(np.max(np.asarray(v.natural_frequencies()))) for v in vehicles)
         duration = max(crossing_time(length, v, m.speed) for m, v in zip(measurements, vehicles))
-        return default_model_step([m.dt for m in measurements], highest, duration, self.integrator)
+        return default_model_step([m.dt for m in measurements], highest, duration, self.integrator,
+                                  pair=self.extrapolate)
+
+
+def _paired(ratio: float) -> bool:
+    """Whether a record ``ratio`` model steps long is a whole, even number of them."""
+    return ratio > 2.0 - 1e-9 and abs(ratio / 2.0 - round(ratio / 2.0)) <= 1e-6 * ratio
 
 
 def crossing_time(beam_length: float, vehicle, speed: float) -> float:
@@ -92,18 +108,25 @@ def crossing_time(beam_length: float, vehicle, speed: float) -> float:
     return vb.MovingVehicle(vehicle, float(speed)).exit_time(beam_length)
 
 
-def _on_model_grid(m: Measurement, dt: float, where: str):
-    """``(record, stride, taps)``: how pass ``m`` is compared with a model stepped at ``dt`` (s).
+def _on_model_grid(m: Measurement, dt: float, where: str, extrapolate: bool = False):
+    """``(record, stride, taps, coarse_taps)``: how pass ``m`` is compared with a model stepped at ``dt`` (s).
 
     A record sampled every ``stride`` model steps (a whole number) is kept
     as it is and the model's response filtered and sampled like it
     (``inverse._observation``); a record finer than the model step is
-    resampled to it (anti-aliased) and compared step by step.
+    resampled to it (anti-aliased) and compared step by step. With
+    ``extrapolate`` the stride must be even (the second run, at ``2·dt``,
+    samples the record too) and ``coarse_taps`` is the filter on its grid.
     """
     ratio = m.dt / dt
+    unpaired = ValueError(f"{where}.dt: the record's step {m.dt:g} s is not a whole multiple of 2·dt = {2 * dt:g} s, "
+                          f"which model.extrapolate needs (its second run is at 2·dt); give a model dt that divides "
+                          f"{m.dt / 2:g} s, model.dt=None to have one chosen, or model.extrapolate=False")
     if ratio < 1.0 - 1e-9:
+        if extrapolate:
+            raise unpaired
         try:
-            return m.resample(dt), 1, None
+            return m.resample(dt), 1, None, None
         except ValueError as err:
             raise ValueError(f"{where}.{err}") from None
     stride = round(ratio)
@@ -111,9 +134,17 @@ def _on_model_grid(m: Measurement, dt: float, where: str):
         finer = m.dt / math.ceil(ratio)
         raise ValueError(f"{where}.dt: the record's step {m.dt:g} s is not a whole multiple of the model step "
                          f"dt = {dt:g} s; give a model dt that divides it (e.g. {finer:g} s) or one >= {m.dt:g} s")
-    at_nyquist = m.cutoff is None or m.cutoff >= 0.5 / dt * (1.0 - 1e-9)
-    taps = None if stride == 1 and at_nyquist else logger_taps(m.cutoff, dt)
-    return m, stride, taps
+    if extrapolate and not _paired(ratio):
+        raise unpaired
+    taps = _taps(m.cutoff, stride, dt)
+    return m, stride, taps, _taps(m.cutoff, stride // 2, 2.0 * dt) if extrapolate else None
+
+
+def _taps(cutoff, stride: int, dt: float):
+    """The logger's filter on a model grid ``dt`` (s) sampled every ``stride`` steps: ``None`` where the record
+    holds the grid's own samples unfiltered (no cutoff below the grid's Nyquist frequency)."""
+    at_nyquist = cutoff is None or cutoff >= 0.5 / dt * (1.0 - 1e-9)
+    return None if stride == 1 and at_nyquist else logger_taps(cutoff, dt)
 
 
 def _measurement_list(measurements) -> list:
@@ -162,7 +193,7 @@ def _distinct(items: list):
     return uniq, index
 
 
-def _passes(measurements, items, index, dt: float, length: float, misfit: Misfit, beam):
+def _passes(measurements, items, index, dt: float, length: float, misfit: Misfit, beam, extrapolate: bool):
     """Per pass: its ``PassInfo``, the compared record (n, n_ch), its noise levels and whether they were given."""
     passes, records, sigmas, known = [], [], [], []
     for i, (m, v) in enumerate(zip(measurements, items)):
@@ -173,11 +204,11 @@ def _passes(measurements, items, index, dt: float, length: float, misfit: Misfit
         except ValueError as err:
             raise ValueError(f"{where}.{err}") from None
         crossing = crossing_time(length, v, m.speed)
-        rec, stride, taps = _on_model_grid(m, dt, where)
+        rec, stride, taps, coarse_taps = _on_model_grid(m, dt, where, extrapolate)
         rec.check_covers(crossing, where=where)
         steps = vb.step_count(crossing, dt)
         n = min(rec.n_samples, steps // stride + 1)
-        info = PassInfo(m.speed, index[i], cols, n, steps * dt, stride, taps, m.lane_offset)
+        info = PassInfo(m.speed, index[i], cols, n, steps * dt, stride, taps, m.lane_offset, coarse_taps)
         if misfit.domain == "frequency":
             misfit.bins(info.n, dt * info.stride)  # raises if the band holds no bin
         passes.append(info)
@@ -302,7 +333,7 @@ def build_problem(
     length = float(beam.length)
     dt = model.step(measurements, items, length)
     n_modes = model.modes(beam, dt)
-    passes, records, sigmas, known = _passes(measurements, items, index, dt, length, misfit, beam)
+    passes, records, sigmas, known = _passes(measurements, items, index, dt, length, misfit, beam, model.extrapolate)
     max_offset = max(float(np.max(np.asarray(v.offsets(), float))) for v in uniq)
     known_road, road_estimate, stations = _road(road, measurements, items, length, max_offset,
                                                 not isinstance(beam, vb.Beam))
@@ -313,7 +344,7 @@ def build_problem(
         basis=basis, vehicle_nominal=nominal, road_stations=stations, passes=tuple(passes),
         groups=pass_groups(passes, uniq), misfit=misfit, regularisation=regularisation,
         vehicle_estimate=vehicle_estimate, road_estimate=road_estimate, dt=dt, n_modes=n_modes,
-        integrator=model.integrator, contact=model.contact,
+        integrator=model.integrator, contact=model.contact, extrapolate=model.extrapolate,
         sparsity=jnp.asarray(regularisation.sparsity(n_lines * beam.n_elements)), noise_known=tuple(known),
         contact_transfer=transfer, contact_whitening=None if transfer is None else contact_whitening(transfer, sigmas),
     )

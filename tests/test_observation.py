@@ -94,3 +94,55 @@ def test_records_at_four_rates_fit_a_finer_model_than_their_steps():
     for block, info in zip(problem.residual_blocks(healthy), problem.passes):
         chi2 = float(jnp.mean(block**2))
         assert 0.8 < chi2 < 1.25, (info.stride, chi2)
+
+
+def _point_samples(beam, car, speed, fine_dt, record_dt, road):
+    """Noise-free point samples (no logger filter) every ``record_dt`` of a run at ``fine_dt``, all modes."""
+    res = vb.simulate(beam, car, speed=speed, dt=fine_dt, road=road, n_modes=None)
+    every = round(record_dt / fine_dt)
+    acc = np.asarray(res.vehicle_acceleration)[::every]
+    return inverse.Measurement(speed, record_dt, acc, tuple(res.dof_names), np.ones(acc.shape[1]))
+
+
+def test_richardson_extrapolation_in_the_step_raises_the_order_of_the_models_response():
+    # HHT-α is second order: halving the model step quarters the error of the logged response. Richardson's
+    # (4·â(dt) − â(2dt))/3 cancels that dt² term, so the extrapolated error falls at least as dt³ (an eighth per
+    # halving), below the plain one at the same dt by a factor that grows as dt falls. Truth: the same model at dt/16 (its own error is
+    # 1/256 of the plain error at dt = 1 ms, below what is measured here).
+    beam = vb.Beam.uniform(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=8, damping_ratio=0.03)
+    car = vb.HalfCar(**HC_VEHICLE)
+    road = vb.iso8608(jax.random.PRNGKey(4), "B", length=40.0, start=-10.0)
+    record = _point_samples(beam, car, 10.0, 6.25e-5, 4e-3, road)
+    healthy = {"damage": jnp.zeros(beam.n_elements)}
+    errors = {}
+    for extrapolate in (False, True):
+        for dt in (1e-3, 5e-4):
+            model = inverse.ModelSettings(dt=dt, n_modes=None, extrapolate=extrapolate)
+            problem = inverse.build_problem(beam, car, [record], road, model=model)
+            errors[extrapolate, dt] = float(jnp.sqrt(jnp.mean(problem.residual_blocks(healthy)[0] ** 2)))
+    plain = errors[False, 1e-3] / errors[False, 5e-4]
+    richardson = errors[True, 1e-3] / errors[True, 5e-4]
+    assert 3.4 < plain < 4.6, errors  # 2^2, within the next term's O(ω dt)
+    assert richardson > 7.0, errors  # 15.2 measured: the dt³ term is small here too
+    # The gain grows as the step falls (2.7× at 1 ms, 10.4× at 0.5 ms measured).
+    assert errors[True, 5e-4] < errors[False, 5e-4] / 5, errors
+
+
+def test_extrapolation_needs_records_at_multiples_of_twice_the_step():
+    beam = vb.Beam.uniform(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=6, damping_ratio=0.03)
+    car = vb.HalfCar(**HC_VEHICLE)
+    m = inverse.synthetic_measurement(beam, car, 12.0, 1e-3, noise=0.0)
+    with pytest.raises(ValueError, match=r"measurements\[0\].dt: the record's step 0.001 s is not a whole multiple of "
+                                         r"2·dt = 0.002 s, which model.extrapolate needs"):
+        inverse.build_problem(beam, car, [m], model=inverse.ModelSettings(dt=1e-3, extrapolate=True))
+    with pytest.raises(ValueError, match="model.extrapolate: must be True or False, got 'yes'"):
+        inverse.ModelSettings(extrapolate="yes")
+    # Without it the record is compared step by step at its own step.
+    problem = inverse.build_problem(beam, car, [m], model=inverse.ModelSettings(dt=1e-3))
+    assert problem.passes[0].stride == 1 and not problem.extrapolate
+    # With it the default step is the largest within the phase bound whose double divides every record step:
+    # for 0.5 ms records the bound alone allows 0.5 ms, the pair needs 0.25 ms.
+    fine = inverse.synthetic_measurement(beam, car, 12.0, 5e-4, noise=0.0)
+    assert inverse.build_problem(beam, car, [fine]).dt == pytest.approx(5e-4, rel=1e-12)
+    paired = inverse.build_problem(beam, car, [fine], model=inverse.ModelSettings(extrapolate=True))
+    assert paired.dt == pytest.approx(2.5e-4, rel=1e-12) and paired.extrapolate and paired.passes[0].stride == 2
