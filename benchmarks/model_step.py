@@ -9,8 +9,11 @@ and damage, is compared with it at steps of 1, 0.5 and 0.25 ms, alone and
 with Richardson's extrapolation (``inverse.ModelSettings(extrapolate=True)``:
 runs at dt and 2·dt). Each row: χ²/datum of the noise-free misfit against the
 campaign's sensor floor (0.01 m/s², 0.003 rad/s² on pitch), per channel, and
-the rear axle's share of it below 20 Hz. Run:
-``python benchmarks/model_step.py``.
+the rear axle's share of it below 20 Hz. A second table: the extrapolated
+model (0.5 and 1 ms) under the true road's least-squares fit on stations
+every ``--road-stations`` m, linear between them (``inverse.RoadEstimate``'s
+representation): how finely an estimated road must resolve the road for the
+axle channels. Run: ``python benchmarks/model_step.py``.
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ import vbijax as vb  # noqa: E402
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--truth-dt", type=float, default=6.25e-5, help="step of the data's model (s)")
+    parser.add_argument("--road-stations", type=float, nargs="*", default=[0.25, 0.125, 0.0625],
+                        help="station spacings (m) of the road table")
     args = parser.parse_args(argv)
     campaign.FINE_DT = args.truth_dt
     fine, model, car, _ = identify.seed_setup()
@@ -57,6 +62,26 @@ def main(argv=None):
             name = f"Richardson, {dt * 1e3:g} and {2 * dt * 1e3:g} ms" if extrapolate else f"dt = {dt * 1e3:g} ms"
             chi2 = np.mean(block**2, axis=0)
             print(f"| {name} | " + " | ".join(f"{c:.3g}" for c in chi2) + f" | {100 * low:.1f} % |", flush=True)
+    road_table(args.road_stations, model, car, records, road, at_truth)
+
+
+def road_table(spacings, model, car, records, road, at_truth):
+    """χ²/datum at the true damage under the true road's least-squares fit at each station spacing (m)."""
+    print("\n| road stations | fit RMS (m) | " + " | ".join(campaign.ALL) + " |")
+    print("|---|---|" + "---|" * len(campaign.ALL))
+    settings = inverse.ModelSettings(dt=5e-4, extrapolate=True)
+    offset = float(np.max(np.asarray(car.offsets())))
+    x, z = np.asarray(road.x), np.asarray(road.elevation)
+    for spacing in spacings:
+        stations = inverse.RoadEstimate(spacing=spacing).stations(float(model.length), offset)
+        grid = np.linspace(stations[0], stations[-1], 16 * (stations.size - 1) + 1)
+        basis = np.stack([np.interp(grid, stations, e) for e in np.eye(stations.size)], axis=1)
+        target = np.interp(grid, x, z)
+        fit = basis @ np.linalg.lstsq(basis, target, rcond=None)[0]
+        problem = inverse.build_problem(model, car, records, vb.Profile(grid, fit), model=settings)
+        chi2 = np.mean(np.asarray(problem.residual_blocks(at_truth)[0]) ** 2, axis=0)
+        rms = float(np.sqrt(np.mean((fit - target) ** 2)))
+        print(f"| {spacing:g} m | {rms:.2g} | " + " | ".join(f"{c:.3g}" for c in chi2) + " |", flush=True)
 
 
 if __name__ == "__main__":
