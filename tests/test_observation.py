@@ -59,10 +59,15 @@ def test_default_model_step_is_the_largest_within_the_phase_bound():
     assert drift(dt) <= obs.PHASE_DRIFT < drift(1e-3 / (k - 1))
 
 
-def test_a_record_rate_that_is_no_multiple_of_the_model_step_is_refused():
+def _one_pass(record_dt=1e-3):
+    """A six-element beam, the half car and one noise-free pass at 12 m/s sampled every ``record_dt`` s."""
     beam = vb.Beam.uniform(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=6, damping_ratio=0.03)
     car = vb.HalfCar(**HC_VEHICLE)
-    m = inverse.synthetic_measurement(beam, car, 12.0, 1e-3, noise=0.0)
+    return beam, car, inverse.synthetic_measurement(beam, car, 12.0, record_dt, noise=0.0)
+
+
+def test_a_record_rate_that_is_no_multiple_of_the_model_step_is_refused():
+    beam, car, m = _one_pass()
     with pytest.raises(ValueError, match=r"measurements\[0\].dt: the record's step 0.001 s is not a whole multiple "
                                          r"of the model step dt = 0.0003 s"):
         inverse.build_problem(beam, car, [m], model=inverse.ModelSettings(dt=3e-4))
@@ -129,9 +134,7 @@ def test_richardson_extrapolation_in_the_step_raises_the_order_of_the_models_res
 
 
 def test_extrapolation_needs_records_at_multiples_of_twice_the_step():
-    beam = vb.Beam.uniform(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=6, damping_ratio=0.03)
-    car = vb.HalfCar(**HC_VEHICLE)
-    m = inverse.synthetic_measurement(beam, car, 12.0, 1e-3, noise=0.0)
+    beam, car, m = _one_pass()
     with pytest.raises(ValueError, match=r"measurements\[0\].dt: the record's step 0.001 s is not a whole multiple of "
                                          r"2·dt = 0.002 s, which model.extrapolate needs"):
         inverse.build_problem(beam, car, [m], model=inverse.ModelSettings(dt=1e-3, extrapolate=True))
@@ -142,7 +145,7 @@ def test_extrapolation_needs_records_at_multiples_of_twice_the_step():
     assert problem.passes[0].stride == 1 and not problem.extrapolate
     # With it the default step is the largest within the phase bound whose double divides every record step:
     # for 0.5 ms records the bound alone allows 0.5 ms, the pair needs 0.25 ms.
-    fine = inverse.synthetic_measurement(beam, car, 12.0, 5e-4, noise=0.0)
+    fine = _one_pass(5e-4)[2]
     assert inverse.build_problem(beam, car, [fine]).dt == pytest.approx(5e-4, rel=1e-12)
     paired = inverse.build_problem(beam, car, [fine], model=inverse.ModelSettings(extrapolate=True))
     assert paired.dt == pytest.approx(2.5e-4, rel=1e-12) and paired.extrapolate and paired.passes[0].stride == 2
