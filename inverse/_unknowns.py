@@ -90,10 +90,13 @@ class RoadEstimate:
     cycles/m) set the random-walk prior; ``level_std`` (m) the prior of the
     mean level. ``start``/``end`` (m) default to the stretch the axles cover
     during the crossing, from the last axle at t = 0 to the first axle when
-    the last one leaves the span.
+    the last one leaves the span. ``spacing`` (default 0.125 m) by measured
+    accuracy: under a class A road at a 1 mg floor the true road's best fit
+    on 0.25 m stations leaves χ²/datum 31 and 16 on bounce and pitch, on
+    0.125 m stations 0.15 and 0.13 (``benchmarks/model_step.py``).
     """
 
-    spacing: float = 0.25
+    spacing: float = 0.125
     road_class: str = "A"
     gd: float | None = None
     n0: float = 0.1
