@@ -57,7 +57,8 @@ def main(argv=None):
             settings = inverse.ModelSettings(dt=dt, extrapolate=extrapolate)
             problem = inverse.build_problem(model, car, records, road, model=settings)
             block = np.asarray(problem.residual_blocks(at_truth)[0])
-            f, p = np.fft.rfftfreq(block.shape[0], problem.dt * problem.passes[0].stride), np.abs(np.fft.rfft(block, axis=0)) ** 2
+            f = np.fft.rfftfreq(block.shape[0], problem.dt * problem.passes[0].stride)
+            p = np.abs(np.fft.rfft(block, axis=0)) ** 2
             low = float(np.sum(p[f < 20.0, 3]) / np.sum(p[:, 3]))
             name = f"Richardson, {dt * 1e3:g} and {2 * dt * 1e3:g} ms" if extrapolate else f"dt = {dt * 1e3:g} ms"
             chi2 = np.mean(block**2, axis=0)

@@ -86,7 +86,8 @@ def default_model_step(record_steps, highest_frequency: float, duration: float, 
         dt = float(base / k)
         if abs(integrator.frequency_error(omega * dt)) * omega * duration <= PHASE_DRIFT:
             return dt
-    warnings.warn(f"dt: even {dt:.3g} s ({base / dt:.0f}th of the records' common step) drifts the phase of the vehicle's "
-                  f"{highest_frequency:.3g} Hz mode by more than {PHASE_DRIFT} rad over {duration:.3g} s; using it",
+    warnings.warn(f"dt: even {dt:.3g} s ({base / dt:.0f}th of the records' common step) drifts the phase of the "
+                  f"vehicle's {highest_frequency:.3g} Hz mode by more than {PHASE_DRIFT} rad over {duration:.3g} s; "
+                  "using it",
                   RuntimeWarning, stacklevel=3)
     return dt

@@ -99,6 +99,10 @@ def gauss_newton(problem: Problem, nat: dict, rescale=None):
     (n_elements, n_basis) and ``chi2`` per pass the mean squared weighted
     residual of each column (``Problem.n_columns``), before any rescaling.
     """
+    rescale = (False,) * len(problem.passes) if rescale is None else tuple(rescale)
+    if any(rescale) and problem.misfit.response == "contact":
+        raise ValueError("rescale: the contact-point response is weighted by the DOFs' noise levels through its "
+                         "transfer function; they are not re-estimated from its residuals")
     r, jac, hess, g = _linearise(problem, nat)
     r = np.asarray(r)
     keys = _keys(nat)
@@ -109,13 +113,9 @@ def gauss_newton(problem: Problem, nat: dict, rescale=None):
     h_prior = np.block([[np.asarray(hess[a][b]).reshape(np.size(nat[a]), np.size(nat[b])) for b in keys]
                         for a in keys])
     # Rows of each pass and channel (blocks are raveled row-major: channel fastest).
-    rescale = (False,) * len(problem.passes) if rescale is None else tuple(rescale)
     scale_rows = np.ones(r.size)
     noise_scale, chi2 = [], []
     start = 0
-    if any(rescale) and problem.misfit.response == "contact":
-        raise ValueError("rescale: the contact-point response is weighted by the DOFs' noise levels through its "
-                         "transfer function; they are not re-estimated from its residuals")
     for info, do in zip(problem.passes, rescale):
         n_ch = problem.n_columns(info)
         m = problem.misfit_rows(info)

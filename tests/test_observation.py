@@ -112,8 +112,8 @@ def _point_samples(beam, car, speed, fine_dt, record_dt, road):
 def test_richardson_extrapolation_in_the_step_raises_the_order_of_the_models_response():
     # HHT-α is second order: halving the model step quarters the error of the logged response. Richardson's
     # (4·â(dt) − â(2dt))/3 cancels that dt² term, so the extrapolated error falls at least as dt³ (an eighth per
-    # halving), below the plain one at the same dt by a factor that grows as dt falls. Truth: the same model at dt/16 (its own error is
-    # 1/256 of the plain error at dt = 1 ms, below what is measured here).
+    # halving), below the plain one at the same dt by a factor that grows as dt falls. Truth: the same model at
+    # dt/16 (its own error is 1/256 of the plain error at dt = 1 ms, below what is measured here).
     beam = vb.Beam.uniform(length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0, n_elements=8, damping_ratio=0.03)
     car = vb.HalfCar(**HC_VEHICLE)
     road = vb.iso8608(jax.random.PRNGKey(4), "B", length=40.0, start=-10.0)
