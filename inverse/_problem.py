@@ -98,11 +98,6 @@ class ModelSettings:
                                   pair=self.extrapolate)
 
 
-def _paired(ratio: float) -> bool:
-    """Whether a record ``ratio`` model steps long is a whole, even number of them."""
-    return ratio > 2.0 - 1e-9 and abs(ratio / 2.0 - round(ratio / 2.0)) <= 1e-6 * ratio
-
-
 def crossing_time(beam_length: float, vehicle, speed: float) -> float:
     """Time (s) from the first axle at the left support to the last axle leaving the span."""
     return vb.MovingVehicle(vehicle, float(speed)).exit_time(beam_length)
@@ -119,12 +114,9 @@ def _on_model_grid(m: Measurement, dt: float, where: str, extrapolate: bool = Fa
     samples the record too) and ``coarse_taps`` is the filter on its grid.
     """
     ratio = m.dt / dt
-    unpaired = ValueError(f"{where}.dt: the record's step {m.dt:g} s is not a whole multiple of 2·dt = {2 * dt:g} s, "
-                          f"which model.extrapolate needs (its second run is at 2·dt); give a model dt that divides "
-                          f"{m.dt / 2:g} s, model.dt=None to have one chosen, or model.extrapolate=False")
     if ratio < 1.0 - 1e-9:
         if extrapolate:
-            raise unpaired
+            raise _unpaired(m, dt, where)
         try:
             return m.resample(dt), 1, None, None
         except ValueError as err:
@@ -134,10 +126,17 @@ def _on_model_grid(m: Measurement, dt: float, where: str, extrapolate: bool = Fa
         finer = m.dt / math.ceil(ratio)
         raise ValueError(f"{where}.dt: the record's step {m.dt:g} s is not a whole multiple of the model step "
                          f"dt = {dt:g} s; give a model dt that divides it (e.g. {finer:g} s) or one >= {m.dt:g} s")
-    if extrapolate and not _paired(ratio):
-        raise unpaired
+    if extrapolate and stride % 2:
+        raise _unpaired(m, dt, where)
     taps = _taps(m.cutoff, stride, dt)
     return m, stride, taps, _taps(m.cutoff, stride // 2, 2.0 * dt) if extrapolate else None
+
+
+def _unpaired(m: Measurement, dt: float, where: str) -> ValueError:
+    """The refusal of a record whose step is no whole multiple of ``2·dt`` under ``model.extrapolate``."""
+    return ValueError(f"{where}.dt: the record's step {m.dt:g} s is not a whole multiple of 2·dt = {2 * dt:g} s, "
+                      f"which model.extrapolate needs (its second run is at 2·dt); give a model dt that divides "
+                      f"{m.dt / 2:g} s, model.dt=None to have one chosen, or model.extrapolate=False")
 
 
 def _taps(cutoff, stride: int, dt: float):
