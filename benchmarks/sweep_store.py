@@ -6,7 +6,7 @@ drawn per scenario, Δt = 1 ms, 2 731 samples, the default basis, a default ``vb
 sweep (compiled once, before the timings) into a fresh store; prints a Markdown table
 of seconds, crossings/s and store size, and the time to read one scenario back.
 
-Run: ``python benchmarks/sweep_store.py [--scenarios 4096] [--repeat 2]``.
+Run: ``python benchmarks/sweep_store.py [--scenarios 4096] [--repeat 2] [--workers auto]``.
 """
 
 from __future__ import annotations
@@ -34,13 +34,15 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", type=int, default=4096)
     ap.add_argument("--repeat", type=int, default=2, help="alternating rounds over the configurations")
+    ap.add_argument("--workers", default="auto", help='vb.sweep\'s workers: "auto" (default) or a count')
     args = ap.parse_args(argv)
     beam = vb.Beam.uniform(**HALF_BEAM)
     car = vb.HalfCar(**HALF_VEHICLE)
     road = vb.RandomRoad("A", length=36.0, start=-7.0)
     factors = np.asarray(1.0 - 0.3 * jax.random.uniform(jax.random.PRNGKey(1), (args.scenarios, beam.n_elements)))
-    kw = dict(speed=10.0, dt=1e-3, road=road, progress=False)
-    vb.sweep(beam, car, factors[:256], **kw)  # compiles the chunk's program
+    workers = args.workers if args.workers == "auto" else int(args.workers)
+    kw = dict(speed=10.0, dt=1e-3, road=road, progress=False, workers=workers)
+    vb.sweep(beam, car, factors, **kw)  # compiles the chunk's program (and starts the workers)
     configs = {"no store (in memory)": None, "store, no compression": "none", "store, zstd": "zstd",
                "store, blosc (shuffle + zstd)": "blosc"}
     times, sizes, reads = {k: [] for k in configs}, {}, {}
@@ -65,7 +67,7 @@ def main(argv=None):
     finally:
         shutil.rmtree(root, ignore_errors=True)
     print(f"{args.scenarios} crossings, best of {args.repeat} alternating rounds; "
-          f"{jax.devices()[0].device_kind}, {os.cpu_count()} cores\n")
+          f"{jax.devices()[0].device_kind}, {os.cpu_count()} cores, workers={args.workers}\n")
     print("| configuration | s | crossings/s | store MB | open + read one scenario, ms |")
     print("|---|---|---|---|---|")
     for name in configs:

@@ -4,7 +4,8 @@ Verification half car (Locke) on the 21.3 m, 50-element beam, ξ = 3 %, class A 
 Δt = 1 ms, 2 731 samples, float64, a batch of damage scenarios (random EI
 factors in [0.7, 1]). Prints a Markdown table:
 
-* crossings/s through ``jax.jit(jax.vmap(vb.simulate))`` and through ``vb.sweep``,
+* crossings/s through ``jax.jit(jax.vmap(vb.simulate))`` and through ``vb.sweep``
+  (with its default worker processes, one per core, and with ``workers=1``),
   with the defaults (``n_modes="auto"`` with the static correction) and with all modes;
 * one warm crossing, first compile, gradient over the 50 factors / forward;
 * the dense NumPy reference (``benchmarks/numpy_reference.py``) and the speed-up.
@@ -27,6 +28,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import vbijax as vb  # noqa: E402
+from vbijax._sweep_pool import resolve_workers  # noqa: E402
 from vbijax._verify import HALF_BEAM, HALF_VEHICLE, _seed_road  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -76,8 +78,11 @@ def main(argv=None):
         t_vmap = best_of(lambda: batched(factors), args.repeat)
         kw = dict(speed=10.0, dt=1e-3, road=road, n_modes=n_modes, chunk_size=args.chunk, progress=False,
                   saveat=vb.SaveAt(channels=("vehicle_acceleration", "midspan_acceleration")))
-        vb.sweep(beam, veh, np.asarray(factors[: args.chunk]), **kw)  # compile
-        t_sweep = best_of(lambda: vb.sweep(beam, veh, np.asarray(factors), **kw)["vehicle_acceleration"], args.repeat)
+        t_sweep = {}
+        for workers in ("auto", 1):  # the defaults (a worker process per core), then this process alone
+            vb.sweep(beam, veh, np.asarray(factors), workers=workers, **kw)  # compile (and start the workers)
+            t_sweep[workers] = best_of(lambda: vb.sweep(beam, veh, np.asarray(factors), workers=workers,
+                                                        **kw)["vehicle_acceleration"], args.repeat)
 
         def loss(f):
             a, _ = crossing(f, n_modes)
@@ -88,21 +93,24 @@ def main(argv=None):
         jax.block_until_ready(fwd(factors[0]))
         jax.block_until_ready(grad(factors[0]))
         ratio = best_of(lambda: grad(factors[2]), 10 * args.repeat) / best_of(lambda: fwd(factors[2]), 10 * args.repeat)
-        rows.append((label, args.batch / t_vmap, args.batch / t_sweep, warm * 1e3, compile_s, ratio))
+        rows.append((label, args.batch / t_vmap, args.batch / t_sweep["auto"], args.batch / t_sweep[1], warm * 1e3,
+                     compile_s, ratio))
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"jax {jax.__version__} on {jax.devices()[0].platform}; batch {args.batch}, float64\n")
-    print("| bridge basis | vmap crossings/s | sweep crossings/s | warm crossing (ms) | first compile (s) "
-          "| grad / forward |")
-    print("|---|---|---|---|---|---|")
+    n_workers = resolve_workers("auto", n_chunks=-(-args.batch // args.chunk), work=10**9, in_process_only=None)
+    print(f"| bridge basis | vmap crossings/s | sweep crossings/s (defaults: {n_workers} worker processes) "
+          "| sweep, workers=1 | warm crossing (ms) | first compile (s) | grad / forward |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r[0]} | {r[1]:.0f} | {r[2]:.0f} | {r[3]:.1f} | {r[4]:.1f} | {r[5]:.2f} |")
+        print(f"| {r[0]} | {r[1]:.0f} | {r[2]:.0f} | {r[3]:.0f} | {r[4]:.1f} | {r[5]:.1f} | {r[6]:.2f} |")
     if not args.quick:
         from numpy_reference import time_numpy
 
         t_np = time_numpy(3)
         print(f"\nNumPy dense reference: {t_np:.2f} s per crossing ({1 / t_np:.2f} crossings/s); "
-              f"speed-up: vmap {rows[0][1] * t_np:.0f}×, sweep {rows[0][2] * t_np:.0f}× (defaults); "
+              f"speed-up: vmap {rows[0][1] * t_np:.0f}×, sweep {rows[0][2] * t_np:.0f}× (defaults), "
+              f"{rows[0][3] * t_np:.0f}× (workers=1); "
               f"vmap {rows[1][1] * t_np:.0f}× (all modes)")
 
 

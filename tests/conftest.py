@@ -26,6 +26,11 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ.update(JAX_COMPILATION_CACHE_DIR=_cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
                       JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
 
+# Sweeps run in their test's own process: pytest-xdist already keeps one test process per core, and
+# worker processes per test would start JAX again for a few chunks each. tests/test_sweep_workers.py
+# asks for them by name.
+os.environ.setdefault("VBIJAX_SWEEP_WORKERS", "1")
+
 from vbijax._xla_flags import jaxlib_at_least  # noqa: E402  (after the cache: it imports JAX)
 
 

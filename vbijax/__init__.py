@@ -66,8 +66,9 @@ __all__ += [
 from ._road import RandomRoad  # noqa: E402
 from ._saveat import CHANNELS, SaveAt  # noqa: E402
 from ._sweep import load_sweep, sweep  # noqa: E402
+from ._sweep_pool import shutdown_workers  # noqa: E402
 
-__all__ += ["RandomRoad", "CHANNELS", "SaveAt", "load_sweep", "sweep"]
+__all__ += ["RandomRoad", "CHANNELS", "SaveAt", "load_sweep", "shutdown_workers", "sweep"]
 
 # 3D decks.
 from ._grillage import DeckSupport, Grillage  # noqa: E402

@@ -24,6 +24,7 @@ import dataclasses
 import hashlib
 import json
 import mmap
+import warnings
 from functools import partial
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -46,6 +47,7 @@ from ._two_track import TwoTrackRoad
 from ._vehicle import Vehicle
 from ._modal_basis import resolve_n_modes
 from . import _sweep_store as store_format
+from . import _sweep_pool as sweep_pool
 from ._saveat import CHANNELS, SaveAt
 from ._simulate import (_check_beam, _check_dtype, _check_points, check_deck_points, check_lane, check_saveat,
                         check_static_correction, simulate)
@@ -71,6 +73,10 @@ class Constant:
 
     def __eq__(self, other):
         return isinstance(other, Constant) and self._key == other._key
+
+    def __reduce__(self):
+        # Rebuilt from the tree, so that a worker process hashes it with its own string hashing.
+        return Constant, (self.tree,)
 
 
 class Program(NamedTuple):
@@ -383,6 +389,7 @@ def sweep(
     static_correction: bool = True,
     compression: str | None = None,
     attrs: dict | None = None,
+    workers: int | str = "auto",
 ):
     """Run a batch of crossings; returns an ``xarray.Dataset`` of the channels (scenario, t, …).
 
@@ -418,8 +425,20 @@ def sweep(
     shuffle), both at level 1, for the store's channels; ``attrs``: JSON
     attributes stored with the store (``Dataset.attrs``). ``n_modes`` and
     ``static_correction`` as in ``vbijax.simulate``.
+
+    ``workers``: processes that run the chunks, each pinned to one core
+    (``vbijax._sweep_pool``): an int, 1 for this process alone, or
+    ``"auto"`` (default): one per core of this process's affinity (or
+    ``VBIJAX_SWEEP_WORKERS``) when the sweep has at least two chunks per
+    worker and 10⁶ crossing-steps to run on the CPU backend in a
+    single-process job, else 1. The workers are started on first use
+    (about 2 s) and kept for the session (``vbijax.shutdown_workers``); the
+    results are those of ``workers=1``. Inputs must be importable by a
+    fresh interpreter (a vehicle class defined in a notebook is not): with
+    ``"auto"`` such a sweep runs in this process, with a warning.
     """
     v.require_x64("sweep")
+    sweep_pool.check_workers(workers)
     _check_bridge(beam)
     if not isinstance(vehicle, Vehicle):
         raise ValueError(f"vehicle: must be a vbijax vehicle, got {type(vehicle).__name__}")
@@ -465,6 +484,9 @@ def sweep(
     def run(i):
         return crossings(*shared, *chunk_args(i), program=program)
 
+    remote = _Remote(workers, (shared[:4] + (points,)), program, chunk_args, n_steps,
+                     _in_process_only(devices, len(devs)))
+
     # The chunk's output shapes, for the store's arrays: the program's own trace, which its first call reuses.
     channels = crossings.eval_shape(*shared, *chunk_args(0), program=program)
     coords = _coords(vehicle, points, n, n_steps, float(dt), channels)
@@ -472,7 +494,7 @@ def sweep(
     with store_format.writer_lock(None if store is None else Path(store), jax.process_index()):
         group = _open_shared_store(store, lambda: store_format.open_for_writing(
             store, manifest, inputs, coords, channels, chunk, compression, attrs))
-        results = _drive_chunks(run, manifest["n_chunks"], n, chunk, n_samples, group, progress)
+        results = _drive_chunks(run, manifest["n_chunks"], n, chunk, n_samples, group, progress, remote, channels)
     if jax.process_count() > 1:
         multihost_utils.sync_global_devices("vbijax.sweep")
     if group is not None:
@@ -503,33 +525,65 @@ def _chunk_inputs(program: Program, scenarios, n: int, chunk: int, devs):
     return args
 
 
-def _drive_chunks(run, n_chunks: int, n: int, chunk: int, n_samples, group, progress: bool):
-    """Run this process's chunks not yet in the store, in order; their outputs in memory or the store.
+class _Remote(NamedTuple):
+    """What worker processes need to run a sweep's chunks (``vbijax._sweep_pool``): the ``workers``
+    argument, ``crossings``' shared arguments and program, ``chunk_args(i)``, the steps per crossing,
+    and why the sweep must run in this process (``None``: it need not)."""
 
-    A writer thread copies each finished chunk out (and writes it to the
-    store's zarr ``group``) while this thread computes the next one: the
-    host's copying and writing overlap the computation, never two
-    computations each other. Returns ``{channel: (n, n_t, …)}`` without a
-    store (else empty: the chunks are in the store). Chunks run one at a
-    time: a chunk's program already keeps the cores busy, two programs from
-    two threads measured no faster, and two programs may not overlap safely
-    (jaxlib's batched LAPACK solves of the modal set-up can wait on each
-    other forever; CHANGELOG).
+    workers: int | str
+    shared: tuple
+    program: Program
+    chunk_args: object
+    n_steps: int
+    in_process_only: str | None
+
+
+def _in_process_only(devices, n_devices: int) -> str | None:
+    """Why a sweep cannot be handed to worker processes, or ``None``."""
+    if jax.default_backend() != "cpu":
+        return f"it runs on the {jax.default_backend()} backend"
+    if jax.process_count() > 1:
+        return "it is one process of a multi-process job"
+    if devices is not None or n_devices > 1:
+        return "it is sharded over given devices"
+    return None
+
+
+def _drive_chunks(run, n_chunks: int, n: int, chunk: int, n_samples, group, progress: bool, remote: _Remote,
+                  channels: dict):
+    """Run this process's chunks not yet in the store; their outputs in memory or the store.
+
+    With one worker (``remote.workers``, ``sweep_pool.resolve_workers``) the
+    chunks run here, in order, one at a time: a writer thread copies each
+    finished chunk out (and writes it to the store's zarr ``group``) while
+    this thread computes the next one. Two programs are never run from two
+    threads: jaxlib's batched LAPACK solves of the modal set-up can wait on
+    each other forever (CHANGELOG). With several, worker processes run them
+    (``vbijax._sweep_pool.run_chunks``) and this thread copies them out.
+    Returns ``{channel: (n, n_t, …)}`` without a store (else empty: the
+    chunks are in the store).
     """
     n_proc, proc = jax.process_count(), jax.process_index()
     mine = [i for i in range(n_chunks) if i % n_proc == proc]
     finished = store_format.done(group) if group is not None else np.zeros(n_chunks, bool)
     todo = [i for i in mine if not finished[i]]
+    n_workers = sweep_pool.resolve_workers(remote.workers, n_chunks=len(todo),
+                                           work=len(todo) * chunk * remote.n_steps,
+                                           in_process_only=remote.in_process_only)
     results, scratch = {}, {}
     write = store_format.chunk_writer(group) if group is not None else None
 
     def finish(i, out):
         out = jax.device_get(out)
         lo, hi = i * chunk, min((i + 1) * chunk, n)
-        if write is not None:  # one scratch buffer per channel, reused by every chunk
-            dest = {k: scratch.setdefault(k, _buffer(a.shape, a.dtype))[: hi - lo] for k, a in out.items()}
-        else:
-            dest = {k: results.setdefault(k, _buffer((n,) + a.shape[1:], a.dtype))[lo:hi] for k, a in out.items()}
+        for k, a in out.items():  # the result, or one scratch buffer per channel reused by every chunk
+            if k not in (scratch if write is not None else results):
+                if write is not None:
+                    scratch[k] = _buffer(a.shape, a.dtype)
+                else:
+                    results[k] = _buffer((n,) + a.shape[1:], a.dtype)
+        dest = ({k: scratch[k][: hi - lo] for k in out} if write is not None else
+                {k: results[k][lo:hi] for k in out})
         for k, a in out.items():
             dest[k][...] = a[: hi - lo]
             _mask_after_end(dest[k], n_samples[lo:hi])
@@ -539,18 +593,36 @@ def _drive_chunks(run, n_chunks: int, n: int, chunk: int, n_samples, group, prog
     from tqdm.auto import tqdm
 
     with tqdm(total=len(mine), initial=len(mine) - len(todo), desc="sweep", unit="chunk",
-              disable=not progress) as bar, ThreadPoolExecutor(max_workers=1) as writer:
+              disable=not progress) as bar:
+        if n_workers > 1:
+            layout = {k: (s.shape, s.dtype) for k, s in channels.items()}
+            try:
+                sweep_pool.run_chunks(n_workers, remote.shared, remote.program, layout, todo, remote.chunk_args,
+                                      finish, bar.update)
+                return results
+            except sweep_pool.SetupError as err:
+                if remote.workers != "auto":
+                    raise
+                warnings.warn(f"vb.sweep: running in this process, since its worker processes cannot take this "
+                              f"sweep's inputs ({err}); pass workers=1 to silence this", RuntimeWarning, stacklevel=3)
+        _run_here(run, todo, finish, bar.update)
+    return results
+
+
+def _run_here(run, todo, finish, progress) -> None:
+    """Chunks ``todo`` computed in this thread, each handed to ``finish`` in a writer thread while the
+    next one computes (at most one waits to be written)."""
+    with ThreadPoolExecutor(max_workers=1) as writer:
         pending = None
         for i in todo:
             out = jax.block_until_ready(run(i))
             if pending is not None:
-                pending.result()  # at most one chunk waits to be written
-                bar.update()
+                pending.result()
+                progress()
             pending = writer.submit(finish, i, out)
         if pending is not None:
             pending.result()
-            bar.update()
-    return results
+            progress()
 
 
 def _mask_after_end(a, counts):
@@ -566,11 +638,15 @@ def _buffer(shape, dtype=np.float64):
     where the kernel defragments on demand for such advice (THP
     ``defrag=madvise``, the default of many distributions), the first write
     stalls in page compaction, many times longer than the write itself. A
-    plain memory map gets ordinary pages.
+    plain memory map gets ordinary pages, populated when it is made
+    (``MAP_POPULATE`` where the OS has it): the kernel zeroes them in one
+    pass, about half the cost of faulting them in one by one as the chunks
+    are copied.
     """
     count = int(np.prod(shape))
     size = max(count * np.dtype(dtype).itemsize, 1)
-    return np.frombuffer(mmap.mmap(-1, size), dtype=dtype, count=count).reshape(shape)
+    flags = mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | getattr(mmap, "MAP_POPULATE", 0)
+    return np.frombuffer(mmap.mmap(-1, size, flags=flags), dtype=dtype, count=count).reshape(shape)
 
 
 def load_sweep(path):
