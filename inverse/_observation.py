@@ -33,8 +33,10 @@ import jax.numpy as jnp
 
 from ._measurement import _lowpass_taps, odd_reflection
 
-#: Accumulated phase error (rad) of the vehicle's highest mode over the crossing that the default model step allows.
-PHASE_DRIFT = 0.1
+#: Accumulated phase error (rad) of the vehicle's highest mode over the crossing that the default model step allows:
+#: the step's dt² error biases an identified zone's severity, by about 3 points at this bound on the campaign
+#: benchmark and 12 at 0.1 rad (the identification page).
+PHASE_DRIFT = 0.025
 
 
 def logger_taps(cutoff: float | None, dt: float) -> tuple | None:

@@ -143,9 +143,10 @@ def test_extrapolation_needs_records_at_multiples_of_twice_the_step():
     # Without it the record is compared step by step at its own step.
     problem = inverse.build_problem(beam, car, [m], model=inverse.ModelSettings(dt=1e-3))
     assert problem.passes[0].stride == 1 and not problem.extrapolate
-    # With it the default step is the largest within the phase bound whose double divides every record step:
-    # for 0.5 ms records the bound alone allows 0.5 ms, the pair needs 0.25 ms.
+    # With it the default step is the largest within the phase bound whose double divides every record step.
     fine = _one_pass(5e-4)[2]
-    assert inverse.build_problem(beam, car, [fine]).dt == pytest.approx(5e-4, rel=1e-12)
+    plain = inverse.build_problem(beam, car, [fine]).dt
     paired = inverse.build_problem(beam, car, [fine], model=inverse.ModelSettings(extrapolate=True))
-    assert paired.dt == pytest.approx(2.5e-4, rel=1e-12) and paired.extrapolate and paired.passes[0].stride == 2
+    k = 5e-4 / paired.dt
+    assert abs(k - round(k)) < 1e-9 and round(k) % 2 == 0 and paired.extrapolate and paired.passes[0].stride == k
+    assert paired.dt <= plain and (round(k) == 2 or 5e-4 / (round(k) - 2) > plain)

@@ -100,6 +100,7 @@ def _unimportable_contact(pickles: bool):
     return cls()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("pickles", [True, False])
 def test_inputs_a_worker_cannot_take_run_here_with_a_warning(monkeypatch, fresh_pool, pickles):
     beam, veh, factors, kw = _case()  # five chunks: two or more for each of two workers
