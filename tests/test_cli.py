@@ -212,6 +212,9 @@ def test_sweep_errors(tmp_path, capsys):
                                       "[0, 25], got 40"
     rc, _, err = run_cli(["sweep", _bad(tmp_path, "s.toml", data), "--chunk-size", "0"], capsys)
     assert rc == 2 and "argument --chunk-size: must be an integer >= 1, got 0" in err
+    for bad, why in (("0", "got 0"), ("all", "got 'all'")):
+        rc, _, err = run_cli(["sweep", _bad(tmp_path, "s.toml", data), "--workers", bad], capsys)
+        assert rc == 2 and f"argument --workers: must be 'auto' or an integer >= 1, {why}" in err
     data["sweep"]["locations"] = [5.0]
     rc, _, err = run_cli(["sweep", _bad(tmp_path, "s.toml", data)], capsys)
     assert rc == 2 and "-o/--output: required" in err

@@ -65,6 +65,15 @@ def _int_at_least(lo: int):
 
 _finite_float = _option(float, math.isfinite, "must be a number (m), got {text!r}", "must be finite (m), got {text!r}")
 _positive_int = _int_at_least(1)
+
+
+_worker_count = _option(int, lambda n: n >= 1, "must be 'auto' or an integer >= 1, got {text!r}",
+                        "must be 'auto' or an integer >= 1, got {x}")
+
+
+def _workers(text: str):
+    """``--workers``: ``auto`` or an integer >= 1."""
+    return text if text == "auto" else _worker_count(text)
 _nonnegative_int = _int_at_least(0)
 _fraction = _option(float, lambda x: 0.0 < x < 1.0, "must be a number in (0, 1), got {text!r}",
                     "must be a number in (0, 1), got {text!r}")
@@ -126,6 +135,9 @@ def _sweep_parser(sub) -> None:
                      help="store directory to write (or to resume); required unless --check")
     swe.add_argument("--chunk-size", type=_positive_int, metavar="N",
                      help="crossings per vectorised call (memory grows with it); overrides sweep.chunk_size")
+    swe.add_argument("--workers", type=_workers, default="auto", metavar="N",
+                     help="processes that run the chunks, each on one core: 'auto' (default: one per core for a "
+                          "sweep large enough to pay their start) or a count (1: this process alone)")
     swe.add_argument("--check", action="store_true",
                      help="validate the sweep and print what would run (crossings, steps, MiB per chunk); run nothing")
     swe.add_argument("-q", "--quiet", action="store_true", help="no progress bar or messages on stderr")
@@ -311,7 +323,7 @@ def _sweep(args) -> None:
             "labels": plan.labels, "bridge_f1": plan.bridge_f1}
     json.dumps(info, allow_nan=False)  # the labels are stored as JSON: refuse what JSON cannot hold, before running
     start = time.perf_counter()
-    out = plan.run(store=store, progress=not args.quiet, attrs={_SWEEP_LABELS: info})
+    out = plan.run(store=store, progress=not args.quiet, attrs={_SWEEP_LABELS: info}, workers=args.workers)
     print(f"{plan.n_scenarios} crossings in {time.perf_counter() - start:.1f} s; channels: "
           + ", ".join(f"{k} {tuple(out[k].shape)}" for k in plan.outputs))
     counts = np.asarray(out["n_samples"])

@@ -6,9 +6,11 @@ parameters and the road realisation. It is a driver, not an engine: each
 chunk of ``chunk_size`` scenarios is one call of ``jax.jit(jax.vmap(f))``,
 with ``f`` one ``vbijax.simulate`` that keeps only the requested channels,
 the same program a user's own ``jax.jit(jax.vmap(vb.simulate))`` runs (its
-batching rule, ``vbijax._batching``). The chunk's batch axis is sharded over
-the local devices; chunks run one after the other (one chunk's program
-already keeps the cores busy, see ``_drive_chunks``). With ``store=PATH``
+batching rule, ``vbijax._batching``). On the CPU, worker processes, one
+per core (``vbijax._sweep_pool``), run the chunks side by side; in this
+process the chunk's batch axis is sharded over the local devices and chunks
+run one after the other (two programs cannot run side by side in one
+process, see ``_drive_chunks``). With ``store=PATH``
 the result is a zarr store (``vbijax._sweep_store``): each finished chunk is
 written, then flagged done, beside a manifest of the inputs, so an
 interrupted sweep resumes where it stopped and ends bit-identical to an
@@ -432,7 +434,8 @@ def sweep(
     ``VBIJAX_SWEEP_WORKERS``) when the sweep has at least two chunks per
     worker and 10⁶ crossing-steps to run on the CPU backend in a
     single-process job, else 1. The workers are started on first use
-    (about 2 s) and kept for the session (``vbijax.shutdown_workers``); the
+    (about 1 s, then a compile each) and kept for the session
+    (``vbijax.shutdown_workers``); the
     results are those of ``workers=1``. Inputs must be importable by a
     fresh interpreter (a vehicle class defined in a notebook is not): with
     ``"auto"`` such a sweep runs in this process, with a warning.

@@ -78,12 +78,13 @@ class SweepPlan:
             kw["dtype"] = "float32"
         return kw
 
-    def run(self, store=None, progress: bool = True, attrs: dict | None = None):
-        """Run the sweep (resumable in ``store``, with ``attrs`` stored beside): ``vbijax.sweep``'s Dataset."""
+    def run(self, store=None, progress: bool = True, attrs: dict | None = None, workers="auto"):
+        """Run the sweep (resumable in ``store``, with ``attrs`` stored beside, on ``workers`` as in
+        ``vbijax.sweep``): ``vbijax.sweep``'s Dataset."""
         from ._sweep import sweep
 
         return sweep(self.scenario.beam, self.scenario.vehicle, self.factors, store=store, progress=progress,
-                     attrs=attrs, **self.sweep_kwargs())
+                     attrs=attrs, workers=workers, **self.sweep_kwargs())
 
     def describe(self) -> str:
         """A few lines on what will run (for ``vbijax sweep --check``)."""

@@ -13,7 +13,7 @@ finished chunk out of the worker's output slot, a file in shared memory
 so that it computes one while the other is copied out.
 
 The pool is started on first use and kept for the session (a worker's
-start, importing JAX, costs about 2 s, and each compiles its program once);
+start, importing JAX, costs about 1 s, and each compiles its program once);
 ``shutdown_workers()`` ends it, as does the interpreter's exit. A worker
 compiles the same program as the caller's process would, so the results
 are those of an in-process sweep, and a store filled by workers resumes
