@@ -80,7 +80,8 @@ def test_bad_worker_counts_are_refused_by_name(bad):
 
 def test_workers_with_given_devices_are_refused():
     beam, veh, factors, kw = _case(3)
-    with pytest.raises(ValueError, match=r"workers: 2 worker processes cannot run this sweep \(it is sharded"):
+    with pytest.raises(ValueError, match=r"workers: 2 worker processes cannot run this sweep \(it is sharded "
+                                         r"over several devices\)"):
         vb.sweep(beam, veh, factors, workers=2, devices=jax.local_devices(), **kw)
 
 

@@ -487,7 +487,7 @@ def sweep(
     def run(i):
         return crossings(*shared, *chunk_args(i), program=program)
 
-    remote = _Remote(workers, (shared[:4] + (points,)), program, chunk_args, n_steps,
+    remote = _Remote(workers, shared[:4] + (points,), program, chunk_args, n_steps,
                      _in_process_only(devices, len(devs)))
 
     # The chunk's output shapes, for the store's arrays: the program's own trace, which its first call reuses.
@@ -548,7 +548,7 @@ def _in_process_only(devices, n_devices: int) -> str | None:
     if jax.process_count() > 1:
         return "it is one process of a multi-process job"
     if devices is not None or n_devices > 1:
-        return "it is sharded over given devices"
+        return "it is sharded over several devices"
     return None
 
 
