@@ -6,7 +6,8 @@ the centre line, Δt = 1 ms, float64, a batch of damage scenarios (random EI fac
 per member), one class A two-track road (``vb.iso8608_tracks``, 2 m track) for the batch. Prints a
 Markdown table of crossings/s through ``jax.jit(jax.vmap(vb.simulate))`` with a given basis
 (default 30 modes, with the static correction) and with ``n_modes="auto"``, and one warm crossing,
-and through ``vb.sweep`` with the given basis (best of the repeats, of which the first compiles).
+and through ``vb.sweep`` with the given basis over four times the batch in chunks of the batch,
+on one worker process per core and with ``workers=1`` (best of the repeats, after a compiling run).
 
 Run: ``python benchmarks/deck_throughput.py [--batch 64] [--modes 30] [--repeat 2]``.
 """
@@ -69,10 +70,17 @@ def main(argv=None):
         jax.block_until_ready(one(factors[0]))
         warm = best_of(lambda: one(factors[0]), args.repeat)
         print(f"| {label} | {rate:.0f} | {compile_s:.1f} | {1e3 * warm:.1f} |")
-    sweep_rate = args.batch / best_of(lambda: vb.sweep(g, car, np.asarray(factors), speed=12.0, dt=1e-3, road=road,
-                                                       lane_offset=1.0, n_modes=args.modes, saveat=saveat,
-                                                       chunk_size=args.batch, progress=False), args.repeat)
-    print(f"| {args.modes} modes + static correction, vb.sweep (chunk {args.batch}) | {sweep_rate:.0f} | | |")
+    # Four chunks, so that the default workers (one per core) have two each.
+    many = np.concatenate([np.asarray(factors)] * 4)
+    # One worker per core, named: "auto" would run sweeps this short (under 10⁶ crossing-steps) in-process.
+    for workers in (len(os.sched_getaffinity(0)), 1):
+        def run(w=workers):
+            return vb.sweep(g, car, many, speed=12.0, dt=1e-3, road=road, lane_offset=1.0, n_modes=args.modes,
+                            saveat=saveat, chunk_size=args.batch, progress=False, workers=w)
+        run()  # compiles (and starts the workers)
+        sweep_rate = many.shape[0] / best_of(run, args.repeat)
+        print(f"| {args.modes} modes + static correction, vb.sweep of {many.shape[0]} (chunks of {args.batch}, "
+              f"workers={workers}) | {sweep_rate:.0f} | | |")
     n_auto = vb.simulate(g, car, speed=12.0, dt=1e-3, road=road, lane_offset=1.0).modal_displacement.shape[1]
     print(f'\n"auto" kept {n_auto} modes; {np.asarray(g.natural_frequencies())[args.modes - 1]:.0f} Hz is mode '
           f"{args.modes}.")
