@@ -33,7 +33,6 @@ from pathlib import Path
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jax.experimental import multihost_utils
 from jaxtyping import ArrayLike, Float, UInt32
@@ -481,13 +480,14 @@ def sweep(
               **({"lane_offset": lanes} if deck else {}),
               **{f"vehicle_params.{k}": a for k, a in vparams.items()}}
     manifest = _manifest((beam, vehicle, profile, contact), program, road, points, chunk, n_steps, vparams, inputs, n)
-    shared = (None, None if program.vehicle is not None else vehicle, profile, contact, jnp.asarray(points))
+    # NumPy leaves throughout: the same arguments pickle to the worker processes.
+    shared = (None, None if program.vehicle is not None else vehicle, profile, contact, points)
     chunk_args = _chunk_inputs(program, (factors, speeds, vparams, keys, lanes), n, chunk, devs)
 
     def run(i):
         return crossings(*shared, *chunk_args(i), program=program)
 
-    remote = _Remote(workers, shared[:4] + (points,), program, chunk_args, n_steps,
+    remote = _Remote(workers, shared, program, chunk_args, n_steps,
                      _in_process_only(devices, len(devs)))
 
     # The chunk's output shapes, for the store's arrays: the program's own trace, which its first call reuses.
