@@ -71,6 +71,37 @@ def discrepancy_warnings(problem, chi2_noise) -> list:
     return out
 
 
+def noise_estimate_warnings(measurements) -> list:
+    """One sentence per pass and channel whose noise level is estimated from a band that is not white.
+
+    ``measurements``: the identification's ``inverse.Measurement`` s. Where a
+    level is estimated (``Measurement.noise_known`` false), the bands that
+    ``inverse.estimate_noise`` reads should agree; where they fall with
+    frequency beyond their sampling scatter (``inverse._measurement.noise_whiteness``),
+    the vehicle's own response lies above the sensor floor there, the
+    estimate is an upper bound, and the channel weighs less in the fit than
+    its sensor's noise would make it.
+    """
+    from ._measurement import noise_band_levels, noise_whiteness
+
+    out = []
+    for i, m in enumerate(measurements):
+        if m.noise_known:
+            continue
+        acc = np.asarray(m.vehicle_acceleration)
+        ratio, limit = noise_whiteness(acc, m.dt, m.cutoff)
+        edges = noise_band_levels(acc[:, :1], m.dt, m.cutoff)[1] / m.dt
+        level = m.noise_level()
+        for j, name in enumerate(m.channels):
+            if ratio[j] > limit[j]:
+                out.append(f"the noise level of {name} on pass {i} ({m.speed:g} m/s), {level[j]:.3g}, is estimated "
+                           f"from a band that is not white: its level changes {ratio[j]:.3g}× between "
+                           f"{edges[0]:.0f} and {edges[-1]:.0f} Hz, so the vehicle's own response is above the sensor "
+                           "floor there and the estimate is an upper bound (the channel weighs less than its "
+                           "sensor's noise would make it); give Measurement(noise=...) from the sensor")
+    return out
+
+
 def diagnose(problem, chi2_per_channel, factors, lower_bound: float, stages: dict, chi2_noise=None) -> list:
     """Every finding about a finished identification, as sentences (module docstring).
 

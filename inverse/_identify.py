@@ -11,7 +11,9 @@ the sparsity prior's shrinkage) → ``laplace`` (the Gauss–Newton posterior)
 
 from __future__ import annotations
 
+import dataclasses
 import time
+import warnings
 
 import vbijax as vb
 
@@ -20,9 +22,10 @@ from ._loss import Misfit
 from ._optimise import Optimiser
 from ._parametrisation import DamageBasis, Regularisation
 from ._decision import check_threshold
+from ._diagnostics import IdentificationWarning, noise_estimate_warnings
 from ._discrepancy import Discrepancy
 from ._model_error import fit_discrepancy, with_discrepancy
-from ._problem import ModelSettings, build_problem, checked
+from ._problem import ModelSettings, build_problem, checked, measurement_list
 from ._result import Identification
 from ._summary import summarise
 from ._uncertainty import laplace
@@ -100,5 +103,9 @@ def identify(
     posterior = None
     if level is not None:
         posterior = laplace(problem, problem.natural_from_free(result.free), level=level)
-    return summarise(problem, done, posterior, threshold=threshold, level=level,
-                     elapsed=time.perf_counter() - t0)
+    result = summarise(problem, done, posterior, threshold=threshold, level=level,
+                       elapsed=time.perf_counter() - t0)
+    noisy = noise_estimate_warnings(measurement_list(measurements))
+    for finding in noisy:
+        warnings.warn(finding, IdentificationWarning, stacklevel=2)
+    return dataclasses.replace(result, warnings=result.warnings + tuple(noisy)) if noisy else result

@@ -236,25 +236,15 @@ FILTER_FLAT = 0.8
 _MAD_NORMAL = 0.6744897501960817
 
 
-def estimate_noise(acc: Float[ArrayLike, "n_t n_ch"], dt: float | None = None, cutoff: float | None = None
-                   ) -> Float[np.ndarray, " n_ch"]:
-    """Per-column white-noise standard deviation, from the top of the record's white band.
+def noise_band_levels(acc: Float[ArrayLike, "n_t n_ch"], dt: float | None = None, cutoff: float | None = None
+                      ) -> tuple[Float[np.ndarray, "n_bands n_ch"], Float[np.ndarray, " n_bands+1"]]:
+    """The white-noise level each of ``NOISE_BANDS`` bands of the record's white band implies, per column.
 
-    A sensor's noise is white, with a fraction ``w`` of its variance in a
-    band of width ``w`` of the Nyquist band; the vehicle's own response sits
-    mostly at low frequencies. Each of ``NOISE_BANDS`` equal bands of the
-    upper three quarters of the white band is cut out of the record's DFT
-    and transformed back, and its median absolute value gives
-    ``σ_band = MAD/0.6745``, ``σ = σ_band/√w``; the estimate is the least
-    of the bands'. The median keeps transients (the axles entering the span,
-    spikes) from inflating it, as a spectral median would not (an impulse
-    spreads over every frequency). The white band ends at the Nyquist
-    frequency for point samples, at ``FILTER_FLAT`` of the logger's
-    ``cutoff`` (Hz; ``dt`` s needed with it) for a filtered record.
-
-    What it cannot tell apart is a response that is itself above the floor
-    across that band: on the half car under a class A road at 1 kHz, the
-    axles' response between 125 and 400 Hz is (docs' identification page).
+    Returns ``(levels, edges)``: ``levels`` (n_bands, n_ch) each band's
+    ``σ_band/√w`` (``estimate_noise``), ``edges`` (n_bands + 1,) the bands'
+    edges as fractions of the sampling frequency (multiply by 1/dt for Hz).
+    For white noise the levels agree to their sampling error; a response
+    above the floor makes them fall with frequency.
     """
     a = np.asarray(acc, float)
     n = a.shape[0]
@@ -276,11 +266,63 @@ def estimate_noise(acc: Float[ArrayLike, "n_t n_ch"], dt: float | None = None, c
         part[lo:hi] = spectrum[lo:hi]
         x = np.fft.irfft(part, n, axis=0)
         bands.append(np.median(np.abs(x), axis=0) / _MAD_NORMAL / np.sqrt((hi - lo) / (n / 2)))
-    sigma = np.min(bands, axis=0)
+    return np.asarray(bands), edges / n
+
+
+def estimate_noise(acc: Float[ArrayLike, "n_t n_ch"], dt: float | None = None, cutoff: float | None = None
+                   ) -> Float[np.ndarray, " n_ch"]:
+    """Per-column white-noise standard deviation, from the top of the record's white band.
+
+    A sensor's noise is white, with a fraction ``w`` of its variance in a
+    band of width ``w`` of the Nyquist band; the vehicle's own response sits
+    mostly at low frequencies. Each of ``NOISE_BANDS`` equal bands of the
+    upper three quarters of the white band is cut out of the record's DFT
+    and transformed back, and its median absolute value gives
+    ``σ_band = MAD/0.6745``, ``σ = σ_band/√w``; the estimate is the least
+    of the bands' (``noise_band_levels``). The median keeps transients (the axles entering the span,
+    spikes) from inflating it, as a spectral median would not (an impulse
+    spreads over every frequency). The white band ends at the Nyquist
+    frequency for point samples, at ``FILTER_FLAT`` of the logger's
+    ``cutoff`` (Hz; ``dt`` s needed with it) for a filtered record.
+
+    What it cannot tell apart is a response that is itself above the floor
+    across that band: on the half car under a class A road at 1 kHz, the
+    axles' response between 125 and 400 Hz is (docs' identification page);
+    ``noise_whiteness`` tells when.
+    """
+    a = np.asarray(acc, float)
+    sigma = np.min(noise_band_levels(a, dt, cutoff)[0], axis=0)
     # A noiseless (synthetic) record gives 0: floor it at a tiny fraction of the
     # signal so that the misfit weights stay finite.
     floor = 1e-9 * np.maximum(np.sqrt(np.mean(a**2, axis=0)), 1e-30)
     return np.maximum(sigma, floor)
+
+
+#: Ratio of the highest to the lowest band level above which a record's white band is taken as not white.
+WHITE_RATIO = 1.5
+#: Standard deviation of log(MAD/0.6745) as a scale estimate from N normal samples, times √N (MAD's
+#: asymptotic variance 1.36 σ²/N: Rousseeuw & Croux, 1993).
+_MAD_LOG_SPREAD = 1.167
+
+
+def noise_whiteness(acc: Float[ArrayLike, "n_t n_ch"], dt: float | None = None, cutoff: float | None = None
+                    ) -> tuple[Float[np.ndarray, " n_ch"], Float[np.ndarray, " n_ch"]]:
+    """Whether the band ``estimate_noise`` reads is white, per column: ``(ratio, limit)``, each (n_ch,).
+
+    ``ratio``: the highest of the ``NOISE_BANDS`` band levels over the lowest
+    (``noise_band_levels``): about 1 where the sensor's noise dominates the
+    band. ``limit``: the ratio above which the band is not white, the larger
+    of ``WHITE_RATIO`` and five standard deviations of the log-ratio of two
+    white-noise band levels (``√2 · 1.167/√N`` for ``N`` real DFT degrees of
+    freedom per band), so that a short record's sampling scatter is not
+    read as a response. Above it the estimate is an upper bound.
+    """
+    levels, edges = noise_band_levels(acc, dt, cutoff)
+    n = np.asarray(acc).shape[0]
+    dof = 2.0 * (edges[1] - edges[0]) * n
+    limit = max(WHITE_RATIO, math.exp(5.0 * math.sqrt(2.0) * _MAD_LOG_SPREAD / math.sqrt(dof)))
+    low = np.maximum(levels.min(axis=0), 1e-300)
+    return levels.max(axis=0) / low, np.full(levels.shape[1], limit)
 
 
 def _lowpass_taps(ratio: float) -> np.ndarray:

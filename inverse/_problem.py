@@ -146,7 +146,9 @@ def _taps(cutoff, stride: int, dt: float):
     return None if stride == 1 and at_nyquist else logger_taps(cutoff, dt)
 
 
-def _measurement_list(measurements) -> list:
+def measurement_list(measurements) -> list:
+    """``measurements`` (one ``inverse.Measurement`` or a non-empty sequence of them) as a list, else a
+    ``ValueError`` naming the field."""
     if isinstance(measurements, Measurement):
         measurements = [measurements]
     if not isinstance(measurements, Sequence) or isinstance(measurements, str):
@@ -326,7 +328,7 @@ def build_problem(
     regularisation = checked("regularisation", regularisation, Regularisation, DEFAULT_REGULARISATION)
     basis = _damage_basis(basis, beam)
     vehicle_estimate = _vehicle_estimate(vehicle_estimate)
-    measurements = _measurement_list(measurements)
+    measurements = measurement_list(measurements)
     items = _vehicles_per_pass(vehicle, len(measurements))
     uniq, index = _distinct(items)
     length = float(beam.length)

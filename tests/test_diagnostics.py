@@ -40,7 +40,7 @@ def test_a_good_fit_has_no_findings():
 
 
 @pytest.mark.slow
-def test_a_rough_road_the_model_does_not_know_is_reported_not_silently_fitted():
+def test_a_rough_road_the_model_does_not_know_is_reported_not_silently_fitted(monkeypatch):
     # Data under a class A road with a 0.01 m/s² sensor floor, identified with the road taken as smooth:
     # the model cannot fit the road-excited response, and the answer must say so.
     beam = vb.Beam.uniform(n_elements=8, **SMALL_BEAM)
@@ -53,11 +53,16 @@ def test_a_rough_road_the_model_does_not_know_is_reported_not_silently_fitted():
     # answer names it: the channel, its χ² against the noise alone and the discrepancy's level. (Without
     # it, discrepancy=None, the χ² warning of test_each_finding_is_named is what reports the misfit.)
     compiled = _optimise._step._cache_size()
-    with pytest.warns(inverse.IdentificationWarning, match=r"model error on bounce: χ²/datum against the noise"):
+    # The records' own check (a noise level estimated from a band that is not white: test_measurement) is
+    # issued and kept with the fit's findings; here it reports what identify gave it.
+    monkeypatch.setattr(inverse._identify, "noise_estimate_warnings", lambda ms: [f"checked {len(ms)} record(s)"])
+    with pytest.warns(inverse.IdentificationWarning, match=r"checked 1 record\(s\)"), \
+            pytest.warns(inverse.IdentificationWarning, match=r"model error on bounce: χ²/datum against the noise"):
         result = inverse.identify(beam, car, [noisy], model=inverse.ModelSettings(dt=2e-3, n_modes=8),
                                   optimiser=inverse.Optimiser(max_iter=5, n_starts=1), refit=False, level=None,
                                   progress=False)
     assert result.discrepancy is not None and result.discrepancy.rms("bounce") > 0.01
+    assert result.warnings[-1] == "checked 1 record(s)"
     # The problem carried the discrepancy's leaves (zero) from the fit on: the discrepancy stage changed
     # their values, not the problem's structure, and ran the fit's compiled step.
     assert _optimise._step._cache_size() - compiled <= 1

@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 import inverse
+from inverse._diagnostics import noise_estimate_warnings
+from inverse._measurement import WHITE_RATIO, noise_whiteness
 
 
 def test_noise_estimate_is_the_spectral_floor():
@@ -12,6 +14,12 @@ def test_noise_estimate_is_the_spectral_floor():
     noisy = signal + 0.01 * np.random.default_rng(2).normal(size=signal.shape)
     # Three bands of ≥ 2500 samples' worth: each MAD within ≈ 1.1/√2500 ≈ 2 % of σ, the least of three ~2 % low.
     assert inverse.estimate_noise(noisy)[0] == pytest.approx(0.01, rel=0.08)
+    # White noise reads white: its band levels agree to their scatter (each ≈ 1.17/√5000 ≈ 1.7 %).
+    ratio, limit = noise_whiteness(noisy)
+    assert ratio[0] < 1.15 and limit[0] == WHITE_RATIO
+    # A short record's scatter is wider, and so is its limit (five standard deviations of the log-ratio).
+    short_ratio, short_limit = noise_whiteness(np.random.default_rng(5).normal(size=(64, 500)))
+    assert short_limit[0] > 5.0 and np.all(short_ratio < short_limit)
     # Below a logger's cutoff only: the same noise low-passed at 100 Hz reads as what is left of it there.
     spectrum = np.fft.rfft(noisy[:, 0])
     spectrum[np.fft.rfftfreq(noisy.shape[0], 1e-3) > 100.0] = 0.0
@@ -95,7 +103,16 @@ def test_the_noise_floor_is_found_under_a_rough_road_on_every_channel(small_beam
     for floor in (4.9e-4, 9.8e-3, 4.9e-2):  # 50 µg, 1 mg, 5 mg on translations; 0.3 rad/s² per m/s² on pitch
         sigma = floor * np.array([1.0, 0.3, 1.0, 1.0])
         acc = logged.vehicle_acceleration + sigma * rng.normal(size=logged.vehicle_acceleration.shape)
-        ratio = inverse.Measurement(10.0, 1e-3, acc, logged.channels, cutoff=logged.cutoff).noise_level() / sigma
+        record = inverse.Measurement(10.0, 1e-3, acc, logged.channels, cutoff=logged.cutoff)
+        ratio = record.noise_level() / sigma
         assert np.all(ratio[:2] < 1.5) and np.all(ratio > 1 / 1.5), (floor, ratio)  # never reads low
+        # Where the estimate is high, it says so: the band levels it reads fall with frequency (measured
+        # 2.9/3.2 on the axles at 50 µg, 1.7/2.6 at 1 mg, against 1.03–1.16 on bounce and pitch and 1.1/1.4 on
+        # the axles at 5 mg, where the estimate holds; white noise's scatter here is ~3 %).
+        found = noise_estimate_warnings([record])
+        named = {name for name in record.channels if any(f"noise level of {name} on pass 0" in w for w in found)}
+        assert named == (set() if floor > 1e-2 else {"front_axle", "rear_axle"}), (floor, found)
         if floor > 1e-2:
             assert np.all(ratio < 1.5), (floor, ratio)
+    given = inverse.Measurement(10.0, 1e-3, acc, logged.channels, noise=sigma, cutoff=logged.cutoff)
+    assert noise_estimate_warnings([given]) == []  # a level given is not second-guessed
