@@ -134,19 +134,28 @@ def false_alarms(fine, model, vehicle, clean, spec, n, score):
 
 
 def coverage(fine, model, vehicle, speeds, n, rng):
-    """90 % interval coverage over ``n`` random zones, campaign data (road given, 1 kHz, bounce and pitch)."""
+    """90 % interval coverage over ``n`` random zones, campaign data (road given, 1 kHz, bounce and pitch).
+
+    Per case: ``{"all", "damaged", "healthy"}``, the fraction of the model's elements whose interval holds
+    the true factor, over all elements, over those the zone reaches (true factor < 1) and over the rest.
+    A healthy element's interval reaches the bound 1 wherever its estimate lies within z·σ of it, so the
+    healthy elements are covered almost always and the damaged ones tell the intervals' calibration.
+    """
     spec = CAMPAIGN["given_1khz"]
     road = campaign_road()
-    covers = []
+    out = []
     for j in range(n):
         length = rng.uniform(1.5, 4.0)
         start = rng.uniform(1.0, 21.3 - 1.0 - length)
         z = (start, start + length, rng.uniform(0.1, 0.4))
         clean = clean_records(fine, vehicle, vb.zone_factors(fine, *z), road, speeds, spec["rate"], spec["channels"])
         result = identify_records(model, vehicle, with_floor(clean, jax.random.PRNGKey(7000 + j)), road, False)
-        covers.append(float(np.mean(result.covers(np.asarray(vb.zone_factors(model, *z))))))
-        print(f"campaign coverage {j}", json.dumps({"zone": z, "coverage": covers[-1]}), flush=True)
-    return covers
+        truth = np.asarray(vb.zone_factors(model, *z))
+        held, damaged = result.covers(truth), truth < 1.0 - 1e-12
+        out.append({"all": float(np.mean(held)), "damaged": float(np.mean(held[damaged])),
+                    "healthy": float(np.mean(held[~damaged])), "n_damaged": int(damaged.sum())})
+        print(f"campaign coverage {j}", json.dumps({"zone": z, **out[-1]}), flush=True)
+    return out
 
 
 def table(results: dict) -> list:

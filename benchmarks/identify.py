@@ -176,8 +176,14 @@ def campaign_lines(camp: dict) -> list:
                      f"{100 * max(r['max_loss'] for r in fa['runs']):.1f} %.")
     if "coverage" in camp:
         c = camp["coverage"]
-        lines.append(f"\nCampaign data, 90 % interval coverage over {len(c)} random zones: {100 * np.mean(c):.1f} % "
-                     f"of elements (per case {100 * min(c):.0f}–{100 * max(c):.0f} %).")
+        pooled = {k: 100 * np.average([r[k] for r in c], weights=[w(r) for r in c])
+                  for k, w in (("all", lambda r: 1), ("damaged", lambda r: r["n_damaged"]),
+                               ("healthy", lambda r: 1))}
+        per_case = [100 * r["all"] for r in c]
+        lines.append(f"\nCampaign data, 90 % interval coverage over {len(c)} random zones: {pooled['all']:.1f} % "
+                     f"of elements (per case {min(per_case):.0f}–{max(per_case):.0f} %); {pooled['damaged']:.1f} % of "
+                     f"the {sum(r['n_damaged'] for r in c)} elements the zones reach, {pooled['healthy']:.1f} % of "
+                     "the healthy ones.")
     return lines
 
 

@@ -30,8 +30,8 @@ element, whose posterior piles up at ``u = 0``, falls off like ``e^(z/s)``
 below zero, a wall far steeper than the posterior's width that forces tiny
 steps; with ``t`` it falls off on the posterior's own scale. They run in
 whitened variables ``ξ``, ``x = x̂ + L ξ`` with ``L Lᵀ`` the Laplace
-covariance with the curvature of the kinked priors (total variation,
-sparsity) replaced by their own variances (``_preconditioner``; the
+covariance, which takes the kinked priors (total variation, sparsity) near
+their kinks by their own variances (``inverse._uncertainty.kink_curvature``; the
 damage block taken in ``y`` as in ``u``: the softplus has unit slope where
 the losses are), so that the target is close to a standard normal where
 the approximation holds and NUTS needs only a step size: tuned by dual
@@ -58,7 +58,6 @@ from ._decision import ZONE_LENGTH, exceedance_probability
 from ._grid import ElementGrid
 from ._loss import objective_natural
 from ._optimise import Whitened, flatten, layout, strongly_typed
-from ._parametrisation import Regularisation
 from ._result import require_problem
 
 #: Steps per compiled block (the progress bar advances by blocks).
@@ -282,45 +281,6 @@ class PosteriorSamples(ElementGrid):
         return 1.0 - self.flat[:, inside].mean(axis=1)
 
 
-def _preconditioner(problem, nat: dict, cov, damage: slice):
-    """Covariance that whitens the chains: the Laplace one, its kinked priors' curvature replaced.
-
-    The Laplace Hessian takes the priors' curvature at the optimum, which
-    misjudges the two that have a kink: the smoothed total variation
-    ``tv·(√(d² + ε²) − ε)`` has curvature ``tv/ε`` (2·10⁴ by default) at a zero
-    difference, locking neighbouring undamaged elements together ~100× more
-    tightly than its double-exponential prior does, and the sparsity term is
-    linear (no curvature) though it confines an undamaged loss to ~1/l1. Near
-    their kinks (within three prior scales) both are replaced by Gaussians
-    of the priors' variances: ``2/tv²`` per difference and ``1/l1²`` per loss.
-    This only shapes the proposal; the target is unchanged.
-    """
-    w, v = np.linalg.eigh(0.5 * (cov + cov.T))
-    h = (v / np.maximum(w, 1e-12 * w.max())) @ v.T
-    reg, basis = problem.regularisation, problem.basis
-    u = nat["damage"]
-    f = np.asarray(basis.factors_from_weights(u))
-    extra = np.zeros((u.size, u.size))
-    if reg.tv:
-        tv = Regularisation(tv=reg.tv, tv_smoothing=reg.tv_smoothing)
-        near = np.where(np.abs(np.diff(f)) < 3.0 / reg.tv, 0.5 * reg.tv**2, 0.0)
-
-        def gauss_tv(x):
-            return 0.5 * jnp.sum(near * jnp.diff(basis.factors_from_weights(x)) ** 2)
-
-        def smoothed_tv(x):
-            return tv.penalty(basis.factors_from_weights(x))
-
-        extra += np.asarray(jax.hessian(gauss_tv)(u) - jax.hessian(smoothed_tv)(u))
-    l1 = np.asarray(problem.sparsity if problem.sparsity is not None else reg.sparsity(f.size), float)
-    near = np.where((1.0 - f) * l1 < 3.0, l1**2, 0.0)
-    if np.any(near > 0):
-        extra += np.asarray(jax.hessian(lambda x: 0.5 * jnp.sum(near * (1.0 - basis.factors_from_weights(x)) ** 2))(u))
-    h[damage, damage] += extra
-    w, v = np.linalg.eigh(0.5 * (h + h.T))
-    return (v / np.maximum(w, 1e-12 * w.max())) @ v.T
-
-
 def sample_posterior(result, *, n_samples: int = 500, n_warmup: int = 300, n_chains: int = 2,
                      key: PRNGKeyArray | None = None,
                      level: float | None = None, max_tree_depth: int = 6, progress: bool = True) -> PosteriorSamples:
@@ -379,7 +339,7 @@ def _target(result) -> Whitened:
     problem = result.problem.with_noise(result.noise)
     nat = {k: jnp.asarray(v) for k, v in result.params.items()}
     sd = result.posterior.slices["damage"]
-    cov = _preconditioner(problem, nat, np.asarray(result.posterior.covariance), sd)
+    cov = np.asarray(result.posterior.covariance)
     t = jnp.asarray(np.clip(np.sqrt(np.clip(np.diag(cov)[sd], 0.0, None)), 1e-3, 0.5))
     v = nat["damage"] / t
     # Inverse softplus, stable for large v; an undamaged weight (u → 0, y → −∞) starts at −2t,

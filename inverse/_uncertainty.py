@@ -19,6 +19,20 @@ first order.
 The approximation is local: it ignores the bound u ≥ 0 (the interval is
 clipped instead) and treats the frequency-limited misfit as the likelihood
 of the data it keeps.
+
+Two priors have a kink, where a local curvature says nothing about their
+width (``kink_curvature``): the smoothed total variation
+``tv·(√(d² + ε²) − ε)`` has curvature ``tv/ε`` (2·10⁴ by default) at a zero
+difference, an artefact of ε that locks neighbouring elements of a plateau
+together ~100× more tightly than its double-exponential prior does (the
+intervals of a zone's elements then shrink to that of their common level),
+and the sparsity term ``l1·(1 − f)`` is linear though it confines an
+undamaged loss to ~1/l1. Near their kinks (within three prior scales) both
+enter ``H`` as Gaussians of the priors' own variances: ``2/tv²`` per
+difference and ``1/l1²`` per loss. On the campaign's coverage benchmark
+(docs' identification page) the 90 % intervals held the true factor of
+79 % of the elements the zones reach with the curvature of ε, and 92 %
+with the priors' variances.
 """
 
 from __future__ import annotations
@@ -33,6 +47,7 @@ from jaxtyping import Float
 
 
 from ._loss import Problem
+from ._parametrisation import Regularisation
 
 def _keys(nat):
     # Sorted, the order of inverse._optimise.flatten.
@@ -131,6 +146,36 @@ def gauss_newton(problem: Problem, nat: dict, rescale=None):
     return 0.5 * (h + h.T), slices, tuple(noise_scale), np.asarray(g), tuple(chi2)
 
 
+def kink_curvature(problem: Problem, nat: dict) -> Float[np.ndarray, "n_basis n_basis"]:
+    """What ``laplace`` adds to the Gauss–Newton Hessian's damage block (module docstring): near each
+    kink of the total variation and the sparsity term, the Hessian of a Gaussian of the prior's variance
+    less the Hessian of the smoothed prior, in the damage weights u (n_basis, n_basis).
+
+    A difference ``d`` of neighbouring factors along a line is near its kink where ``|d| < 3/tv`` and
+    gets the precision ``tv²/2``; a loss ``1 − f`` where ``l1·(1 − f) < 3`` gets ``l1²``.
+    """
+    reg, basis = problem.regularisation, problem.basis
+    u = jnp.asarray(nat["damage"])
+    lines = (getattr(problem, "n_lines", 1), -1)
+    f = np.asarray(basis.factors_from_weights(u)).reshape(lines)
+    extra = np.zeros((u.size, u.size))
+    if reg.tv:
+        smoothed = Regularisation(tv=reg.tv, tv_smoothing=reg.tv_smoothing)  # the total variation alone
+        near = np.where(np.abs(np.diff(f, axis=1)) < 3.0 / reg.tv, 0.5 * reg.tv**2, 0.0)
+
+        def gauss_minus_smoothed(x):
+            g = jnp.reshape(basis.factors_from_weights(x), lines)
+            return 0.5 * jnp.sum(near * jnp.diff(g, axis=1) ** 2) - smoothed.penalty(g)
+
+        extra += np.asarray(jax.hessian(gauss_minus_smoothed)(u))
+    l1 = np.asarray(problem.sparsity if problem.sparsity is not None else reg.sparsity(f.size), float).reshape(lines)
+    near = np.where((1.0 - f) * l1 < 3.0, l1**2, 0.0)
+    if np.any(near > 0):
+        extra += np.asarray(jax.hessian(
+            lambda x: 0.5 * jnp.sum(near * (1.0 - jnp.reshape(basis.factors_from_weights(x), lines)) ** 2))(u))
+    return extra
+
+
 def inverse_sqrt(h, floor: float = 1e-10):
     """Symmetric ``H^(−1/2)`` with eigenvalues floored at ``floor·max``."""
     w, v = np.linalg.eigh(h)
@@ -139,7 +184,8 @@ def inverse_sqrt(h, floor: float = 1e-10):
 
 
 def laplace(problem: Problem, nat: dict, *, level: float = 0.9, rescale=None) -> Posterior:
-    """Laplace approximation at the optimum ``nat`` (natural unknowns).
+    """Laplace approximation at the optimum ``nat`` (natural unknowns): ``N(θ*, H⁻¹)`` with the Gauss–Newton
+    ``H`` and, near their kinks, the total variation and sparsity priors' own variances (module docstring).
 
     ``rescale``: per pass, whether to re-estimate its noise from the
     residuals (default: every pass whose noise levels were estimated from
@@ -153,10 +199,11 @@ def laplace(problem: Problem, nat: dict, *, level: float = 0.9, rescale=None) ->
         rescale = tuple(not k and problem.misfit.response != "contact" for k in known)
     rescale = tuple(rescale)
     h, slices, noise_scale, g, chi2 = gauss_newton(problem, nat, rescale)
-    w, v = np.linalg.eigh(h)
+    sd = slices["damage"]
+    h[sd, sd] += kink_curvature(problem, nat)
+    w, v = np.linalg.eigh(0.5 * (h + h.T))
     w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-300))
     cov = (v / w) @ v.T
-    sd = slices["damage"]
     cov_f = g @ cov[sd, sd] @ g.T
     std = np.sqrt(np.clip(np.diag(cov_f), 0.0, None))
     f = np.asarray(problem.factors(nat))

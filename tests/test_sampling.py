@@ -128,28 +128,28 @@ def test_sample_posterior_bad_input(small_problem):
 
 
 @pytest.mark.slow
-def test_preconditioner_undoes_the_kinks_of_the_default_prior(setup):
-    from inverse._sampling import _preconditioner
+def test_the_laplace_covariance_takes_the_kinked_priors_by_their_variances(setup):
+    from inverse._uncertainty import kink_curvature
 
     beam, vehicle = setup
     m = inverse.synthetic_measurement(beam, vehicle, 15.0, 4e-3, noise=0.0)
     flat = inverse.Measurement(m.speed, m.dt, m.vehicle_acceleration, m.channels, noise=np.array([1e6, 1e6]))
-    # Default prior (TV 20, sparsity 50), data without information, all losses near zero: the
-    # Laplace covariance is that of the smoothed TV's curvature tv/ε at zero differences and of
-    # the L2 term alone; the preconditioner's, of the priors' own variances 2/tv² and 1/l1².
+    # Default prior (TV 20, sparsity 50), data without information, all losses near zero: the smoothed
+    # TV's curvature there would be tv/ε = 2·10⁴ per difference and the sparsity term's none; the Laplace
+    # covariance takes the priors' own variances instead, 2/tv² and 1/l1².
     result = inverse.identify(beam, vehicle, [flat], model=MODEL, optimiser=ONE_STEP, refit=False, progress=False)
     post = result.posterior
     sd = post.slices["damage"]
-    nat = {k: np.asarray(v) for k, v in result.params.items()}
-    pre = _preconditioner(result.problem, nat, post.covariance, sd)
-    # Near zero loss, loss ≈ u: the damage block is the inverse of l2·I + l1²·I + (tv²/2)·DᵀD
-    # (D the neighbour differences), the Laplace one that of l2·I + (tv/ε)·DᵀD.
+    # Near zero loss, loss ≈ u: the damage block is the inverse of (l2 + l1²)·I + (tv²/2)·DᵀD (D the
+    # neighbour differences); the data's weight (noise 10⁶) is negligible.
     D = np.diff(np.eye(4), axis=0)
-    np.testing.assert_allclose(pre[sd, sd], np.linalg.inv((25.0 + 50.0**2) * np.eye(4) + 0.5 * 20.0**2 * D.T @ D),
-                               rtol=0.05)
-    np.testing.assert_allclose(post.covariance[sd, sd], np.linalg.inv(25.0 * np.eye(4) + 20.0 / 1e-3 * D.T @ D),
-                               rtol=0.05)
-    assert np.all(np.linalg.eigvalsh(pre) > 0)
+    np.testing.assert_allclose(post.covariance[sd, sd],
+                               np.linalg.inv((25.0 + 50.0**2) * np.eye(4) + 0.5 * 20.0**2 * D.T @ D), rtol=0.05)
+    # What was added: that Gaussian's curvature less the smoothed TV's (tv/ε per difference).
+    nat = {k: np.asarray(v) for k, v in result.params.items()}
+    np.testing.assert_allclose(kink_curvature(result.problem, nat),
+                               50.0**2 * np.eye(4) + (0.5 * 20.0**2 - 20.0 / 1e-3) * D.T @ D, rtol=0.05, atol=1.0)
+    assert np.all(np.linalg.eigvalsh(post.covariance) > 0)
 
 
 def test_highest_density_interval_of_known_draws():
