@@ -72,7 +72,8 @@ def main(argv=None):
         print(f"| {label} | {rate:.0f} | {compile_s:.1f} | {1e3 * warm:.1f} |")
     # Four chunks, so that the default workers (one per core) have two each.
     many = np.concatenate([np.asarray(factors)] * 4)
-    # One worker per core, named: "auto" would run sweeps this short (under 10⁶ crossing-steps) in-process.
+    # One worker per core, named (the default "auto" chooses the same here: 4 × 3000 crossing-steps
+    # per scenario, each weighed 4 for 30 modes × 4 wheels, from about 90 scenarios on).
     for workers in (len(os.sched_getaffinity(0)), 1):
         def run(w=workers):
             return vb.sweep(g, car, many, speed=12.0, dt=1e-3, road=road, lane_offset=1.0, n_modes=args.modes,

@@ -37,6 +37,19 @@ def fresh_pool():
     vb.shutdown_workers()
 
 
+def test_auto_weighs_the_work_by_the_basis_and_the_contacts(monkeypatch):
+    # The sweep tells "auto" its crossing-steps weighed by modes × contacts (here 12 modes, 2 axles:
+    # weight 1 against the reference; the whole basis of the 12-element beam, 24 modes: 1.6).
+    beam, veh, factors, kw = _case(n=4)
+    seen = []
+    real = _sweep_pool.resolve_workers
+    monkeypatch.setattr(_sweep_pool, "resolve_workers", lambda w, **k: seen.append(k["work"]) or real(1, **k))
+    samples = vb.sweep(beam, veh, factors, n_modes=12, workers="auto", **kw)["vehicle_acceleration"].shape[1]
+    steps = samples - 1  # the record holds the start and every step
+    vb.sweep(beam, veh, factors, n_modes=None, workers="auto", **kw)
+    assert seen[0] == 4 * steps and seen[1] == pytest.approx(4 * steps * 24 * 2 / 30)
+
+
 def test_workers_give_the_in_process_numbers(fresh_pool):
     beam, veh, factors, kw = _case()
     here = vb.sweep(beam, veh, factors, workers=1, **kw)
@@ -64,6 +77,12 @@ def test_auto_runs_small_sweeps_here_and_large_ones_on_every_core(monkeypatch):
     assert resolve("auto", n_chunks=40, work=10**5, in_process_only=None) == 1  # under the start-up cost
     assert resolve("auto", n_chunks=40, work=10**7, in_process_only="it runs on the gpu backend") == 1
     assert resolve(3, n_chunks=2, work=1, in_process_only=None) == 2  # never more workers than chunks
+    # A step weighs its modes × contacts against the benchmark half car's 15 × 2, never less than one.
+    assert _sweep_pool.step_work(15, 2) == 1.0 and _sweep_pool.step_work(4, 1) == 1.0
+    assert _sweep_pool.step_work(30, 4) == 4.0
+    deck_sweep = 128 * 3000  # crossing-steps of the deck benchmark's sweep: 0.38·10⁶, 1.5·10⁶ weighed
+    assert resolve("auto", n_chunks=4, work=deck_sweep, in_process_only=None) == 1
+    assert resolve("auto", n_chunks=4, work=deck_sweep * _sweep_pool.step_work(30, 4), in_process_only=None) == 2
     monkeypatch.setenv("VBIJAX_SWEEP_WORKERS", "1")
     assert resolve("auto", n_chunks=40, work=10**7, in_process_only=None) == 1
     monkeypatch.setenv("VBIJAX_SWEEP_WORKERS", "two")

@@ -431,8 +431,9 @@ def sweep(
     (``vbijax._sweep_pool``): an int, 1 for this process alone, or
     ``"auto"`` (default): one per core of this process's affinity (or
     ``VBIJAX_SWEEP_WORKERS``) when the sweep has at least two chunks per
-    worker and 10⁶ crossing-steps to run on the CPU backend in a
-    single-process job, else 1. The workers are started on first use
+    worker and 10⁶ crossing-steps to run (each weighed by its modes ×
+    contacts over the benchmark half car's, ``sweep_pool.step_work``) on
+    the CPU backend in a single-process job, else 1. The workers are started on first use
     (about 1 s, then a compile each) and kept for the session
     (``vbijax.shutdown_workers``); the
     results are those of ``workers=1``. Inputs must be importable by a
@@ -487,8 +488,9 @@ def sweep(
     def run(i):
         return crossings(*shared, *chunk_args(i), program=program)
 
-    remote = _Remote(workers, shared, program, chunk_args, n_steps,
-                     _in_process_only(devices, len(devs)))
+    kept = modes if modes is not None else (deck_model.n_available(beam) if deck else int(beam.free_dofs.size))
+    remote = _Remote(workers, shared, program, chunk_args, n_steps, _in_process_only(devices, len(devs)),
+                     sweep_pool.step_work(kept, len(vehicle.offsets())))
 
     # The chunk's output shapes, for the store's arrays: the program's own trace, which its first call reuses.
     channels = crossings.eval_shape(*shared, *chunk_args(0), program=program)
@@ -531,7 +533,8 @@ def _chunk_inputs(program: Program, scenarios, n: int, chunk: int, devs):
 class _Remote(NamedTuple):
     """What worker processes need to run a sweep's chunks (``vbijax._sweep_pool``): the ``workers``
     argument, ``crossings``' shared arguments and program, ``chunk_args(i)``, the steps per crossing,
-    and why the sweep must run in this process (``None``: it need not)."""
+    why the sweep must run in this process (``None``: it need not), and a step's work in the
+    benchmark's steps (``sweep_pool.step_work``)."""
 
     workers: int | str
     shared: tuple
@@ -539,6 +542,7 @@ class _Remote(NamedTuple):
     chunk_args: object
     n_steps: int
     in_process_only: str | None
+    step_work: float = 1.0
 
 
 def _in_process_only(devices, n_devices: int) -> str | None:
@@ -571,7 +575,7 @@ def _drive_chunks(run, n_chunks: int, n: int, chunk: int, n_samples, group, prog
     finished = store_format.done(group) if group is not None else np.zeros(n_chunks, bool)
     todo = [i for i in mine if not finished[i]]
     n_workers = sweep_pool.resolve_workers(remote.workers, n_chunks=len(todo),
-                                           work=len(todo) * chunk * remote.n_steps,
+                                           work=len(todo) * chunk * remote.n_steps * remote.step_work,
                                            in_process_only=remote.in_process_only)
     results, scratch = {}, {}
     write = store_format.chunk_writer(group) if group is not None else None

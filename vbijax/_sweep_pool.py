@@ -34,9 +34,21 @@ from multiprocessing.connection import Connection, wait
 
 import numpy as np
 
-#: Below this many crossing-steps (scenarios × steps) still to run, "auto" runs a sweep in-process:
-#: about 0.5 s of work at the benchmark's in-process rate, under what starting the workers costs.
+#: Below this many crossing-steps (scenarios × steps, each weighed by ``step_work``) still to run,
+#: "auto" runs a sweep in-process: about 0.5 s of work at the benchmark's in-process rate, under what
+#: starting the workers costs.
 AUTO_MIN_WORK = 10**6
+#: n_modes × n_contacts of the crossing-step ``AUTO_MIN_WORK`` counts: the benchmark's half car (two
+#: axles) on its default basis at Δt = 1 ms (15 modes).
+REFERENCE_STEP_WORK = 30
+
+
+def step_work(n_modes: int, n_contacts: int) -> float:
+    """A crossing-step's work in the benchmark's steps (at least 1): a step costs O(n_modes · n_contacts)
+    (docs' theory page), so ``n_modes·n_contacts / REFERENCE_STEP_WORK``. A deck's full car on 30 modes
+    weighs 4 (measured: one of its crossing-steps in a sweep costs about 15 of the half car's, the
+    per-scenario eigensolve included)."""
+    return max(1.0, n_modes * n_contacts / REFERENCE_STEP_WORK)
 
 _POOL: list | None = None
 
@@ -64,7 +76,7 @@ def resolve_workers(workers, *, n_chunks: int, work: int, in_process_only: str |
     ``workers``: an int ≥ 1, or ``"auto"``: ``VBIJAX_SWEEP_WORKERS`` if set,
     else one per CPU of the affinity, and 1 when the sweep has fewer than
     two chunks per worker or fewer than ``AUTO_MIN_WORK`` crossing-steps to
-    run, or when ``in_process_only`` names a reason (another backend than
+    run (``work``, each weighed by ``step_work``), or when ``in_process_only`` names a reason (another backend than
     the CPU, given devices, a multi-process job). Never more workers than
     chunks.
     """
