@@ -133,6 +133,25 @@ def false_alarms(fine, model, vehicle, clean, spec, n, score):
     return {"n": n, "alarms": sum(r["alarm"] for r in rows), "runs": rows}
 
 
+def coverage_split(result, truth) -> dict:
+    """``{"all", "damaged", "healthy", "n_damaged"}``: the fraction of elements whose interval holds the true
+    factor (``truth``, (n_elements,)), over all, over those a zone reaches (true factor < 1) and over the rest."""
+    held, damaged = result.covers(truth), truth < 1.0 - 1e-12
+    return {"all": float(np.mean(held)), "damaged": float(np.mean(held[damaged])) if damaged.any() else float("nan"),
+            "healthy": float(np.mean(held[~damaged])), "n_damaged": int(damaged.sum())}
+
+
+def pooled_coverage(cases: list) -> str:
+    """One sentence of ``coverage_split`` results pooled over cases: all elements (and the per-case range),
+    the zones' elements and the healthy ones."""
+    per_case = [100 * r["all"] for r in cases]
+    n_dmg = sum(r["n_damaged"] for r in cases)
+    damaged = 100 * sum(r["damaged"] * r["n_damaged"] for r in cases if r["n_damaged"]) / n_dmg
+    healthy = 100 * np.mean([r["healthy"] for r in cases])
+    return (f"{np.mean(per_case):.1f} % of elements (per case {min(per_case):.0f}–{max(per_case):.0f} %); "
+            f"{damaged:.1f} % of the {n_dmg} elements the zones reach, {healthy:.1f} % of the healthy ones")
+
+
 def coverage(fine, model, vehicle, speeds, n, rng):
     """90 % interval coverage over ``n`` random zones, campaign data (road given, 1 kHz, bounce and pitch).
 
@@ -150,10 +169,7 @@ def coverage(fine, model, vehicle, speeds, n, rng):
         z = (start, start + length, rng.uniform(0.1, 0.4))
         clean = clean_records(fine, vehicle, vb.zone_factors(fine, *z), road, speeds, spec["rate"], spec["channels"])
         result = identify_records(model, vehicle, with_floor(clean, jax.random.PRNGKey(7000 + j)), road, False)
-        truth = np.asarray(vb.zone_factors(model, *z))
-        held, damaged = result.covers(truth), truth < 1.0 - 1e-12
-        out.append({"all": float(np.mean(held)), "damaged": float(np.mean(held[damaged])),
-                    "healthy": float(np.mean(held[~damaged])), "n_damaged": int(damaged.sum())})
+        out.append(coverage_split(result, np.asarray(vb.zone_factors(model, *z))))
         print(f"campaign coverage {j}", json.dumps({"zone": z, **out[-1]}), flush=True)
     return out
 

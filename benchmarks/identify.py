@@ -88,7 +88,7 @@ def score(result, model, zone):
     x = result.element_centres
     out = {"time_s": result.elapsed, "iterations": result.n_iterations, "converged": result.converged,
            "chi2_per_datum": [round(c, 3) for c in result.chi2_per_datum], "zones": zones,
-           "coverage": float(np.mean(result.covers(true)))}
+           "coverage": float(np.mean(result.covers(true))), "coverage_split": campaign.coverage_split(result, true)}
     loss = result.loss
     if zone is None:
         out["ok"] = not zones
@@ -176,14 +176,8 @@ def campaign_lines(camp: dict) -> list:
                      f"{100 * max(r['max_loss'] for r in fa['runs']):.1f} %.")
     if "coverage" in camp:
         c = camp["coverage"]
-        pooled = {k: 100 * np.average([r[k] for r in c], weights=[w(r) for r in c])
-                  for k, w in (("all", lambda r: 1), ("damaged", lambda r: r["n_damaged"]),
-                               ("healthy", lambda r: 1))}
-        per_case = [100 * r["all"] for r in c]
-        lines.append(f"\nCampaign data, 90 % interval coverage over {len(c)} random zones: {pooled['all']:.1f} % "
-                     f"of elements (per case {min(per_case):.0f}–{max(per_case):.0f} %); {pooled['damaged']:.1f} % of "
-                     f"the {sum(r['n_damaged'] for r in c)} elements the zones reach, {pooled['healthy']:.1f} % of "
-                     "the healthy ones.")
+        lines.append(f"\nCampaign data, 90 % interval coverage over {len(c)} random zones: "
+                     f"{campaign.pooled_coverage(c)}.")
     return lines
 
 
@@ -247,8 +241,8 @@ def main(argv=None):
             z = (start, start + length, rng.uniform(0.1, 0.4))
             r = run_case(f"coverage_{j:02d}", fine, model, vehicle, z, None, key=jax.random.PRNGKey(1000 + j),
                          outdir=None, options=options, speeds=tuple(args.speeds))
-            covers.append(r["coverage"])
-        results["coverage"] = {"mean": float(np.mean(covers)), "per_case": covers}
+            covers.append(r["coverage_split"])
+        results["coverage"] = {"mean": float(np.mean([c["all"] for c in covers])), "per_case": covers}
     camp = run_campaign(args, fine, model, vehicle, rng)
     lines = ["| case | reached | located (±1 m) | mean loss in zone | peak loss | max loss elsewhere | χ²/datum "
              "| time (s) |", "|---|---|---|---|---|---|---|---|"]
@@ -280,8 +274,7 @@ def main(argv=None):
                          f"{sum(p['divergences'])}, {np.mean(p['mean_steps']):.0f} leapfrog steps per draw, "
                          f"{p['time_s']:.0f} s.")
     if covers:
-        lines.append(f"\n90 % interval coverage over {len(covers)} random zones: {100 * np.mean(covers):.1f} % of "
-                     f"elements (per case {min(covers) * 100:.0f}–{max(covers) * 100:.0f} %).")
+        lines.append(f"\n90 % interval coverage over {len(covers)} random zones: {campaign.pooled_coverage(covers)}.")
     lines += campaign_lines(camp)
     results["campaign"] = camp
     lines.append(f"\nTotal {time.perf_counter() - t0:.0f} s.")
