@@ -82,7 +82,7 @@ def noise_estimate_warnings(measurements) -> list:
     estimate is an upper bound, and the channel weighs less in the fit than
     its sensor's noise would make it.
     """
-    from ._measurement import noise_band_levels, noise_whiteness
+    from ._measurement import noise_band_edges, noise_whiteness
 
     out = []
     for i, m in enumerate(measurements):
@@ -90,7 +90,7 @@ def noise_estimate_warnings(measurements) -> list:
             continue
         acc = np.asarray(m.vehicle_acceleration)
         ratio, limit = noise_whiteness(acc, m.dt, m.cutoff)
-        edges = noise_band_levels(acc[:, :1], m.dt, m.cutoff)[1] / m.dt
+        edges = noise_band_edges(acc.shape[0], m.dt, m.cutoff) / (acc.shape[0] * m.dt)  # Hz
         level = m.noise_level()
         for j, name in enumerate(m.channels):
             if ratio[j] > limit[j]:

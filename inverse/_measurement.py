@@ -18,7 +18,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
-from jaxtyping import ArrayLike, Float
+from jaxtyping import ArrayLike, Float, Int
 
 #: Smallest share of the crossing a record must cover (the issue's 90 % rule).
 MIN_COVERAGE = 0.9
@@ -236,6 +236,24 @@ FILTER_FLAT = 0.8
 _MAD_NORMAL = 0.6744897501960817
 
 
+def noise_band_edges(n: int, dt: float | None = None, cutoff: float | None = None) -> Int[np.ndarray, " n_bands+1"]:
+    """The DFT bin indices that bound the ``NOISE_BANDS`` bands of a record of ``n`` samples (``noise_band_levels``):
+    the upper three quarters of its white band, to the Nyquist bin for point samples, to ``FILTER_FLAT``
+    of the logger's ``cutoff`` (Hz; ``dt`` s needed with it). Refuses records too short for them."""
+    if n < 64:
+        raise ValueError(f"vehicle_acceleration: need >= 64 samples to estimate the noise, got {n}")
+    top = n // 2
+    if cutoff is not None:
+        if dt is None:
+            raise ValueError("dt: needed with cutoff (the record's step, s)")
+        top = min(top, int(FILTER_FLAT * float(cutoff) * float(dt) * n))
+    edges = np.linspace(top / 4, top, NOISE_BANDS + 1).astype(int)
+    if edges[1] - edges[0] < 8:
+        raise ValueError(f"vehicle_acceleration: {n} samples leave too few frequency bins below the filter's "
+                         "cutoff to estimate the noise")
+    return edges
+
+
 def noise_band_levels(acc: Float[ArrayLike, "n_t n_ch"], dt: float | None = None, cutoff: float | None = None
                       ) -> tuple[Float[np.ndarray, "n_bands n_ch"], Float[np.ndarray, " n_bands+1"]]:
     """The white-noise level each of ``NOISE_BANDS`` bands of the record's white band implies, per column.
@@ -248,17 +266,7 @@ def noise_band_levels(acc: Float[ArrayLike, "n_t n_ch"], dt: float | None = None
     """
     a = np.asarray(acc, float)
     n = a.shape[0]
-    if n < 64:
-        raise ValueError(f"vehicle_acceleration: need >= 64 samples to estimate the noise, got {n}")
-    top = n // 2
-    if cutoff is not None:
-        if dt is None:
-            raise ValueError("dt: needed with cutoff (the record's step, s)")
-        top = min(top, int(FILTER_FLAT * float(cutoff) * float(dt) * n))
-    edges = np.linspace(top / 4, top, NOISE_BANDS + 1).astype(int)
-    if edges[1] - edges[0] < 8:
-        raise ValueError(f"vehicle_acceleration: {n} samples leave too few frequency bins below the filter's "
-                         "cutoff to estimate the noise")
+    edges = noise_band_edges(n, dt, cutoff)
     spectrum = np.fft.rfft(a - a.mean(axis=0), axis=0)
     bands = []
     for lo, hi in zip(edges[:-1], edges[1:]):

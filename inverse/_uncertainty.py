@@ -156,7 +156,7 @@ def kink_curvature(problem: Problem, nat: dict) -> Float[np.ndarray, "n_basis n_
     """
     reg, basis = problem.regularisation, problem.basis
     u = jnp.asarray(nat["damage"])
-    lines = (getattr(problem, "n_lines", 1), -1)
+    lines = (problem.n_lines, -1)
     f = np.asarray(basis.factors_from_weights(u)).reshape(lines)
     extra = np.zeros((u.size, u.size))
     if reg.tv:

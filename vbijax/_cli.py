@@ -65,8 +65,11 @@ def _int_at_least(lo: int):
 
 _finite_float = _option(float, math.isfinite, "must be a number (m), got {text!r}", "must be finite (m), got {text!r}")
 _positive_int = _int_at_least(1)
-
-
+_nonnegative_int = _int_at_least(0)
+_fraction = _option(float, lambda x: 0.0 < x < 1.0, "must be a number in (0, 1), got {text!r}",
+                    "must be a number in (0, 1), got {text!r}")
+_dpi = _option(int, lambda n: 10 <= n <= 1200, "must be an integer (dots per inch), got {text!r}",
+               "must be in [10, 1200] dots per inch, got {x}")
 _worker_count = _option(int, lambda n: n >= 1, "must be 'auto' or an integer >= 1, got {text!r}",
                         "must be 'auto' or an integer >= 1, got {x}")
 
@@ -74,11 +77,6 @@ _worker_count = _option(int, lambda n: n >= 1, "must be 'auto' or an integer >= 
 def _workers(text: str):
     """``--workers``: ``auto`` or an integer >= 1."""
     return text if text == "auto" else _worker_count(text)
-_nonnegative_int = _int_at_least(0)
-_fraction = _option(float, lambda x: 0.0 < x < 1.0, "must be a number in (0, 1), got {text!r}",
-                    "must be a number in (0, 1), got {text!r}")
-_dpi = _option(int, lambda n: 10 <= n <= 1200, "must be an integer (dots per inch), got {text!r}",
-               "must be in [10, 1200] dots per inch, got {x}")
 
 
 def _parser() -> argparse.ArgumentParser:
