@@ -97,10 +97,28 @@ class Optimiser:
 
 
 @partial(jax.jit, static_argnames=("fun", "settings"))
-def _init(problem, params, *, fun, settings: Optimiser):
-    del problem, fun
+def _init(problem, params, active, *, fun, settings: Optimiser):
+    """The optimiser's state for every start; for L-BFGS with the objective and its gradient at the starts.
+
+    L-BFGS reads the objective and gradient at its current point from its
+    state, where the line search leaves them at each accepted point. They are
+    evaluated here for the first iteration, so that the step holds no
+    evaluation besides the line search's (``optax.value_and_grad_from_state``
+    adds one more, behind a ``lax.cond``, which more than doubled the step's
+    compile time). An inactive start is not evaluated: it keeps ``inf``.
+    """
+    state = jax.vmap(settings.transformation().init)(params)
+    if settings.method == "lbfgs":
+        f = partial(fun, problem)
+
+        def first(p, a):
+            skip = (jnp.asarray(jnp.inf, jnp.result_type(float)), jax.tree_util.tree_map(jnp.zeros_like, p))
+            return jax.lax.cond(a, lambda: jax.value_and_grad(f)(p), lambda: skip)
+
+        value, grad = jax.lax.map(lambda a: first(*a), (params, active))
+        state = optax.tree_utils.tree_set(state, value=value, grad=grad)
     # optax's init leaves some counters weakly typed, while the update returns them strongly typed.
-    return strongly_typed(jax.vmap(settings.transformation().init)(params))
+    return strongly_typed(state)
 
 
 def strongly_typed(tree):
@@ -123,7 +141,8 @@ def _step(problem, params, state, done, last, *, fun, settings: Optimiser):
     def one(p, s):
         f = partial(fun, problem)
         if settings.method == "lbfgs":
-            value, grad = optax.value_and_grad_from_state(f)(p, state=s)
+            # At the point the last line search accepted, or the start's (``_init``).
+            value, grad = optax.tree_utils.tree_get(s, "value"), optax.tree_utils.tree_get(s, "grad")
             updates, s_new = opt.update(grad, s, p, value=value, grad=grad, value_fn=f)
         else:
             value, grad = jax.value_and_grad(f)(p)
@@ -224,7 +243,7 @@ def minimise(fun, problem, params0: dict[str, Float[ArrayLike, "n_starts ..."]],
     if active.shape != (n_starts,) or not active.any():
         raise ValueError(f"active: must be {n_starts} bools with at least one True, got {active!r}")
     params = last_good = params0
-    state = _init(problem, params, fun=fun, settings=settings)
+    state = _init(problem, params, jnp.asarray(active), fun=fun, settings=settings)
     book = _Starts.begin(active)
     bar = tqdm(total=settings.max_iter, desc=desc, disable=not progress, leave=False)
     try:

@@ -59,8 +59,12 @@ def _linearise(problem: Problem, nat: dict):
     def flat(n):
         return jnp.concatenate([b.ravel() for b in problem.residual_blocks(n)])
 
-    r = flat(nat)
-    jac = jax.jacfwd(flat)(nat)
+    def flat_twice(n):
+        v = flat(n)
+        return v, v
+
+    # The residuals come out of the Jacobian's own primal pass (its aux): one simulation, not two.
+    jac, r = jax.jacfwd(flat_twice, has_aux=True)(nat)
     hess = jax.hessian(problem.penalty)(nat)
     g = jax.jacfwd(problem.basis.factors_from_weights)(nat["damage"])
     return r, jac, hess, g
