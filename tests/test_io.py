@@ -144,7 +144,9 @@ def test_nan_result_is_not_returned_as_valid(tmp_path, saved):
 @pytest.mark.parametrize("meta, message", [
     (dict(format="something"), "metadata.format: expected 'vbijax.result', got 'something'"),
     (dict(format_version=2), "metadata.format_version: this version reads 1 to 1 of 'vbijax.result', got 2"),
-    (dict(n_elements="4"), "metadata.n_elements: must be an integer >= 1, got '4'"),
+    (dict(n_elements="4"), "metadata.n_elements: must be an integer >= 0 (0 for a deck), got '4'"),
+    (dict(n_elements=0, n_dof=None), "metadata.n_dof: a deck result needs its number of DOFs, an integer >= 1"),
+    (dict(n_elements=0), "points: a deck result's points are (x, y) pairs (m), expected shape (n_p, 2), got (2,)"),
     (dict(n_elements=5), "mode_shapes: expected shape (12, 8)"),
     (dict(dof_names=["a"]), "vehicle_displacement: expected shape"),
 ])
@@ -284,3 +286,69 @@ def test_the_archive_container_round_trips_and_refuses_other_formats(tmp_path):
     np.savez(bad, metadata=np.array('{"format": 3, "format_version": 1}'))
     with pytest.raises(vb.ResultFileError, match=r"metadata.format: expected a format tag \(text\), got 3"):
         vb.archive_format(bad)
+
+
+# ------------------------------------------------------------------------------------------ a deck's result file
+DECK_POINTS = ((4.0, 0.75), (4.0, -0.75))
+
+
+@lru_cache(maxsize=1)
+def deck_run():
+    """A full car in a lane of a two-girder deck, with deck points and a girder section (computed once)."""
+    deck = vb.Grillage.uniform(length=8.0, n_girders=2, girder_spacing=1.5, n_elements=4, flexural_rigidity=5e9,
+                               torsional_rigidity=5e8, mass_per_length=4000.0, torsional_inertia=500.0,
+                               cross_flexural_rigidity=1e9, cross_torsional_rigidity=1e8, damping_ratio=0.02)
+    car = vb.FullCar(body_mass=12404.0, pitch_inertia=172160.0, roll_inertia=31000.0, front_axle_mass=362.7,
+                     rear_axle_mass=362.7, front_suspension_stiffness=363906.0, rear_suspension_stiffness=984517.0,
+                     front_tyre_stiffness=986450.0, rear_tyre_stiffness=2367500.0, front_distance=1.5,
+                     rear_distance=1.5, track_width=1.5)
+    return vb.simulate(deck, car, speed=10.0, dt=4e-3, lane_offset=0.0, n_modes=6,
+                       saveat=vb.SaveAt(bridge_points=DECK_POINTS, sections=[(4.0, 0.75)]))
+
+
+def test_a_deck_result_round_trips_with_its_own_points(tmp_path):
+    result = deck_run()
+    back = vb.load_result(vb.save_result(tmp_path / "deck.npz", result))
+    assert back.n_elements == 0 and back.dof_names == result.dof_names
+    for name in array_fields():
+        if getattr(result, name) is None:
+            assert getattr(back, name) is None, name
+            continue
+        np.testing.assert_array_equal(getattr(back, name), np.asarray(getattr(result, name)), err_msg=name)
+    assert back.points.shape == (2, 2) and back.sections.shape == (1, 2)
+    # A deck's response is read at the points the run computed: those columns, bit for bit.
+    np.testing.assert_array_equal(back.bridge_acceleration(DECK_POINTS[1]), back.bridge_acceleration_at_points[:, 1])
+    np.testing.assert_array_equal(back.bridge_displacement(DECK_POINTS[::-1]),
+                                  back.bridge_displacement_at_points[:, ::-1])
+    with pytest.raises(ValueError, match=r"x: \[4.0, 0.0\] m is not one of the points the run computed, "
+                                         r"\[\[4.0, 0.75\], \[4.0, -0.75\]\]"):
+        back.bridge_velocity((4.0, 0.0))
+    with pytest.raises(ValueError, match=r"x: a deck's points are \(x, y\) pairs \(m\), got shape \(1,\)"):
+        back.bridge_velocity([4.0])
+    # Saved at some of its points: those histories only.
+    some = vb.load_result(vb.save_result(tmp_path / "some.npz", result, points=[DECK_POINTS[1]]))
+    np.testing.assert_array_equal(some.points, [DECK_POINTS[1]])
+    np.testing.assert_array_equal(some.bridge_acceleration_at_points[:, 0], back.bridge_acceleration_at_points[:, 1])
+    with pytest.raises(ValueError, match="is not one of the points the run computed"):
+        vb.save_result(tmp_path / "other.npz", result, points=[(2.0, 0.0)])
+    with pytest.raises(ValueError, match=r"points: a deck result's points are \(x, y\) pairs"):
+        vb.save_result(tmp_path / "other.npz", result, points=[4.0])
+
+
+def test_a_deck_result_exports_csv_and_plots(tmp_path, capsys):
+    from test_cli import run_cli
+
+    result = deck_run()
+    csv = vb.export_csv(tmp_path / "deck.csv", result)
+    header = csv.read_text().splitlines()[0].split(",")
+    assert "bridge_acceleration@x4m_y-0.75m [m/s^2]" in header and "roll_acceleration [rad/s^2]" in header
+    assert "front_left_axle_displacement [m]" in header
+    table = np.loadtxt(csv, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(table[:, header.index("bridge_acceleration@x4m_y-0.75m [m/s^2]")],
+                                  np.asarray(result.bridge_acceleration_at_points)[:, 1])
+    npz = vb.save_result(tmp_path / "deck.npz", result)
+    rc, _, stderr = run_cli(["plot", npz, "-o", tmp_path / "deck.png", "--dpi", "40"], capsys)
+    assert rc == 0, stderr
+    assert (tmp_path / "deck.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rc, _, stderr = run_cli(["plot", npz, "-o", tmp_path / "deck.png", "--points", "4"], capsys)
+    assert rc != 0 and "--points: a deck result is drawn at the (x, y) points its run computed" in stderr

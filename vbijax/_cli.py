@@ -459,11 +459,17 @@ def _plot(args) -> None:
         print(f"wrote {args.output}", file=sys.stderr)
         return
     result = load_result(args.result)
-    points = args.points if args.points is not None else load_points(args.result)["points"].tolist()
-    L = float(np.asarray(result.length))
-    bad = [x for x in points if not 0.0 <= x <= L]
-    if bad:
-        raise _UserError(f"--points: must lie in [0, {L:g}] m (the bridge), got {bad[0]:g}")
+    if result.n_elements == 0:
+        if args.points is not None:
+            raise _UserError("--points: a deck result is drawn at the (x, y) points its run computed; "
+                             "leave --points out")
+        points = None  # the file's own (x, y) points
+    else:
+        points = args.points if args.points is not None else load_points(args.result)["points"].tolist()
+        L = float(np.asarray(result.length))
+        bad = [x for x in points if not 0.0 <= x <= L]
+        if bad:
+            raise _UserError(f"--points: must lie in [0, {L:g}] m (the bridge), got {bad[0]:g}")
     if args.kind == "road":
         fig = plots.plot_road(result)
     elif args.kind == "contact":

@@ -95,7 +95,21 @@ def _atomic_write(path: Path, write) -> None:
         raise
 
 
+def _deck_points(result, points) -> np.ndarray:
+    """(n_p, 2) (x, y) points (m) of a deck result: the run's own by default, else some of them."""
+    own = np.zeros((0, 2)) if result.points is None else np.asarray(result.points, float).reshape(-1, 2)
+    if points is None:
+        return own
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise ValueError(f"points: a deck result's points are (x, y) pairs (m), got shape {pts.shape}")
+    result.bridge_displacement(pts)  # each must be one the run computed (the error names them)
+    return pts
+
+
 def _points(result, scenario, points) -> np.ndarray:
+    if result.n_elements == 0:
+        return _deck_points(result, points)
     if points is None and scenario is not None:
         points = scenario.points
     elif points is None:
@@ -114,7 +128,8 @@ def save_result(path, result, scenario=None, *, points=None, metadata: dict | No
     ``scenario``: the ``vbijax.Scenario`` it came from (stored in full
     in the metadata; its output points are used). ``points``: bridge
     positions (m) whose displacement, velocity and acceleration histories are
-    stored as well (default: the scenario's, else midspan). ``metadata``:
+    stored as well (default: the scenario's, else midspan; on a deck, (n, 2)
+    (x, y) points among those its run computed, default all of them). ``metadata``:
     extra JSON-serialisable entries under ``"user"``. Returns the path.
     """
     from ._simulate import Result
@@ -130,9 +145,12 @@ def save_result(path, result, scenario=None, *, points=None, metadata: dict | No
                    if getattr(result, name) is not None})
     pts = _points(result, scenario, points)
     arrays["points"] = pts
-    if result.points is not None and np.array_equal(pts, np.asarray(result.points)):
+    own = None if result.points is None else np.asarray(result.points)
+    if own is not None and own.size == pts.size and own.size and np.array_equal(own.reshape(pts.shape), pts):
         # The result's own histories at these points (computed in the time loop), bit for bit.
         arrays.update({name: np.asarray(getattr(result, name)) for name in POINT_ARRAYS[1:]})
+    elif pts.size == 0:  # a deck run without bridge points
+        arrays.update({name: np.zeros((arrays["t"].shape[0], 0), arrays["t"].dtype) for name in POINT_ARRAYS[1:]})
     else:
         arrays["bridge_displacement_at_points"] = np.asarray(result.bridge_displacement(pts))
         arrays["bridge_velocity_at_points"] = np.asarray(result.bridge_velocity(pts))
@@ -144,6 +162,8 @@ def save_result(path, result, scenario=None, *, points=None, metadata: dict | No
         "versions": _versions(),
         "precision": str(arrays["t"].dtype),
         "n_elements": int(result.n_elements),
+        # A deck's DOFs are not 2(n_elements + 1): its mode shapes' rows, for the reader's shape checks.
+        "n_dof": int(np.shape(result.mode_shapes)[0]),
         "dof_names": list(result.dof_names),
         "arrays": sorted(arrays),
         "scenario": None if scenario is None else scenario.config,
@@ -240,14 +260,14 @@ def _shapes(meta, arrays) -> dict:
     n_a = arrays["static_load"].shape[0] if arrays["static_load"].ndim == 1 else -1
     n_m = arrays["modal_stiffness"].shape[0] if arrays["modal_stiffness"].ndim == 1 else -1
     n_v = len(meta["dof_names"])
-    n_dof = 2 * (meta["n_elements"] + 1)
+    n_dof = meta["n_dof"] if meta["n_elements"] == 0 else 2 * (meta["n_elements"] + 1)
     shapes = {"t": (n_t,), "length": (), "static_load": (n_a,), "modal_stiffness": (n_m,),
               "mode_shapes": (n_dof, n_m), "contact_residual": (n_t,)}
     if "residual_flexibility" in arrays:
         shapes["residual_flexibility"] = (n_dof, n_dof)
     if "sections" in arrays:
-        n_s = arrays["sections"].shape[0] if arrays["sections"].ndim == 1 else -1
-        shapes["sections"] = (n_s,)
+        n_s = arrays["sections"].shape[0] if arrays["sections"].ndim in (1, 2) else -1
+        shapes["sections"] = (n_s, 2) if meta["n_elements"] == 0 else (n_s,)  # a grillage's (x, y) stations
         shapes.update({name: (n_t, n_s) for name in ("bending_moment", "shear_force") if name in arrays})
     for name in ("axle_position", "contact_force", "contact_displacement", "road_elevation"):
         shapes[name] = (n_t, n_a)
@@ -261,6 +281,8 @@ def _shapes(meta, arrays) -> dict:
 def load_result(path):
     """Read a result file written by ``save_result``: the ``vbijax.Result``, exactly.
 
+    A deck's file (``n_elements`` 0, its DOF count in the metadata) comes
+    back with its (x, y) ``points``, where its bridge response is read.
     The arrays come back as NumPy float64 arrays, bit for bit those saved;
     the result's methods (``bridge_acceleration(x)``, ``lift_off``, ...) work
     on them. Raises ``ResultFileError`` (a ``ValueError``) naming the
@@ -272,8 +294,13 @@ def load_result(path):
     path, meta, npz = _open(path)
     with npz:
         n_el, names = meta.get("n_elements"), meta.get("dof_names")
-        if not isinstance(n_el, int) or isinstance(n_el, bool) or n_el < 1:
-            raise ResultFileError(f"{path}: metadata.n_elements: must be an integer >= 1, got {n_el!r}")
+        if not isinstance(n_el, int) or isinstance(n_el, bool) or n_el < 0:
+            raise ResultFileError(f"{path}: metadata.n_elements: must be an integer >= 0 (0 for a deck), "
+                                  f"got {n_el!r}")
+        n_dof = meta.get("n_dof")
+        if n_el == 0 and (not isinstance(n_dof, int) or isinstance(n_dof, bool) or n_dof < 1):
+            raise ResultFileError(f"{path}: metadata.n_dof: a deck result needs its number of DOFs, an "
+                                  f"integer >= 1, got {n_dof!r}")
         if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
             raise ResultFileError(f"{path}: metadata.dof_names: must be a list of strings, got {names!r}")
         precision = meta.get("precision")
@@ -290,7 +317,11 @@ def load_result(path):
         raise ResultFileError(f"{path}: t: must hold at least 2 increasing times")
     if not arrays["length"] > 0:
         raise ResultFileError(f"{path}: length: must be > 0, got {float(arrays['length']):g}")
-    return Result(**arrays, **load_points(path), n_elements=n_el, dof_names=tuple(names))
+    points = load_points(path)
+    if n_el == 0 and (points["points"].ndim != 2 or points["points"].shape[1:] != (2,)):
+        raise ResultFileError(f"{path}: points: a deck result's points are (x, y) pairs (m), expected shape "
+                              f"(n_p, 2), got {points['points'].shape}")
+    return Result(**arrays, **points, n_elements=n_el, dof_names=tuple(names))
 
 
 def load_points(path) -> dict:
@@ -305,14 +336,16 @@ def load_points(path) -> dict:
 
 def _unit(dof: str, kind: int) -> str:
     """SI unit of a vehicle DOF's displacement/velocity/acceleration (kind 0/1/2)."""
-    base = "rad" if dof == "pitch" else "m" if dof in ("body", "axle", "bounce", "front_axle", "rear_axle") \
-        else "m or rad"
+    base = "rad" if dof in ("pitch", "roll") else "m" if dof in (
+        "body", "axle", "bounce", "front_axle", "rear_axle", "front_left_axle", "front_right_axle", "rear_left_axle",
+        "rear_right_axle") else "m or rad"
     return base + ("", "/s", "/s^2")[kind]
 
 
 def csv_columns(result, points) -> tuple[list[str], np.ndarray]:
     """Header names (with units) and the (n_t, n_columns) table that ``export_csv`` writes."""
-    pts = np.atleast_1d(np.asarray(points, float))
+    pts = np.asarray(points, float)
+    pts = pts.reshape(-1, 2) if result.n_elements == 0 else np.atleast_1d(pts)
     cols, data = ["t [s]"], [np.asarray(result.t)]
     n_a = np.asarray(result.contact_force).shape[1]
     lift = np.asarray(result.lift_off)
@@ -337,9 +370,11 @@ def csv_columns(result, points) -> tuple[list[str], np.ndarray]:
     for what, fn, unit in (("displacement", result.bridge_displacement, "m"),
                            ("velocity", result.bridge_velocity, "m/s"),
                            ("acceleration", result.bridge_acceleration, "m/s^2")):
-        values = np.asarray(fn(pts))
+        values = np.asarray(fn(pts)) if len(pts) else np.zeros((np.shape(result.t)[0], 0))
         for k, x in enumerate(pts):
-            cols.append(f"bridge_{what}@{x:g}m [{unit}]")
+            # A deck's (x, y) point without a comma, which would split the column.
+            at = f"x{x[0]:g}m_y{x[1]:g}m" if np.ndim(x) else f"{x:g}m"
+            cols.append(f"bridge_{what}@{at} [{unit}]")
             data.append(values[:, k])
     return cols, np.column_stack(data)
 
@@ -350,7 +385,8 @@ def export_csv(path, result, points=None) -> Path:
     One row per time step; columns: ``t [s]``; per axle position, contact
     force, contact displacement, road elevation and a 0/1 lift-off flag; per
     vehicle DOF displacement, velocity and acceleration; bridge displacement,
-    velocity and acceleration at ``points`` (m, default midspan). Numbers are
+    velocity and acceleration at ``points`` (m, default midspan; on a deck
+    the run's own (x, y) points, columns ``@x…m_y…m``). Numbers are
     written with 17 significant digits, so they read back exactly.
     """
     path = _check_output_path(path, ".csv")

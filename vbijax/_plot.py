@@ -43,7 +43,24 @@ def _midspan(result) -> list[float]:
     return [0.5 * float(np.asarray(result.length))]
 
 
-def _as_points(result, points) -> list[float]:
+def _deck_points(result, points) -> list[tuple[float, float]]:
+    """(x, y) points (m) to draw on a deck result: the run's own by default (its response is kept there only)."""
+    chosen = result.points if points is None else points
+    pts = np.zeros((0, 2)) if chosen is None else np.asarray(chosen, float)
+    if pts.size == 0 or pts.shape[-1] != 2 or pts.ndim > 2:
+        given = None if chosen is None else np.asarray(chosen).tolist()
+        raise ValueError(f"points: a deck result is drawn at (x, y) points (m) its run computed "
+                         f"(SaveAt(bridge_points=...)), got {given}")
+    return [(float(x), float(y)) for x, y in pts.reshape(-1, 2)]
+
+
+def _point_label(x) -> str:
+    return f"(x, y) = ({x[0]:g}, {x[1]:g}) m" if isinstance(x, tuple) else f"x = {x:g} m"
+
+
+def _as_points(result, points) -> list:
+    if result.n_elements == 0:
+        return _deck_points(result, points)
     pts = _midspan(result) if points is None else [float(x) for x in np.atleast_1d(np.asarray(points, float))]
     L = float(np.asarray(result.length))
     if not pts or not all(np.isfinite(x) and 0.0 <= x <= L for x in pts):
@@ -146,7 +163,7 @@ def _draw_bridge(ax, result, points, what="acceleration"):
     scale, unit = (1e3, "mm") if what == "displacement" else (1.0, "m/s²" if what == "acceleration" else "m/s")
     values = np.asarray(fn(np.asarray(points)))
     for k, x in enumerate(points):
-        ax.plot(t, scale * values[:, k], lw=0.8, label=f"x = {x:g} m")
+        ax.plot(t, scale * values[:, k], lw=0.8, label=_point_label(x))
     ax.set_ylabel(f"bridge {what} ({unit})")
     _shade_on_bridge(ax, result)
     ax.legend(fontsize=8, loc="upper right")
@@ -236,7 +253,7 @@ def plot_spectra(result, points=None, n_peaks: int = 3, f_max: float | None = No
     acc = np.asarray(result.bridge_acceleration(np.asarray(pts)))
     ax = axes[-1]
     for k, x in enumerate(pts):
-        _spectrum_axes(ax, acc[:, k], dt, f"x = {x:g} m", f"C{k}", n_peaks, f_max, fb if k == 0 else [], zero_pad)
+        _spectrum_axes(ax, acc[:, k], dt, _point_label(x), f"C{k}", n_peaks, f_max, fb if k == 0 else [], zero_pad)
     ax.set_ylabel("|X|/N (m/s²)")
     ax.set_title(f"({'b' if names else 'a'}) bridge acceleration spectrum")
     ax.legend(fontsize=8, loc="upper right")
@@ -292,7 +309,7 @@ def plot_summary(result, points=None):
     if result.dof_names:
         sig, label = np.asarray(result.vehicle_acceleration)[:, 0], f"vehicle {result.dof_names[0]}"
     else:
-        sig, label = np.asarray(result.bridge_acceleration(pts[0])), f"bridge x = {pts[0]:g} m"
+        sig, label = np.asarray(result.bridge_acceleration(pts[0])), f"bridge {_point_label(pts[0])}"
     _spectrum_axes(axes[1, 0], sig, dt, label, "C1", 3, f_max, fb)
     axes[1, 0].set_ylabel("|X|/N")
     axes[1, 0].set_title(f"{label} acceleration spectrum")

@@ -237,7 +237,8 @@ class Result:
     modal coordinates with ``mode_shapes`` (n_dof, n_modes) and
     ``modal_stiffness`` ω² (n_modes,) 1/s²;
     ``contact_residual`` (n_t,) relative residual of the contact solve;
-    ``points`` (n_p,) m, the ``SaveAt.bridge_points`` of the run (as given, float64), and
+    ``points`` (n_p,) m (a deck's: (n_p, 2) (x, y) pairs), the ``SaveAt.bridge_points`` of the run (as
+    given, float64), and
     ``bridge_{displacement,velocity,acceleration}_at_points`` (n_t, n_p)
     the beam's response there (as ``bridge_displacement`` etc. give it,
     computed inside the time loop; ``None`` in a result built without them).
@@ -281,9 +282,31 @@ class Result:
     bending_moment: Float[Array, "n_t n_sections"] | None = None
     shear_force: Float[Array, "n_t n_sections"] | None = None
 
+    def _at_run_points(self, stored, x):
+        """A deck's history at (x, y) points (m) that its run computed: those columns of ``stored``.
+
+        A deck's response is interpolated inside the time loop only (its
+        mode shapes need the deck's interpolation rule), at
+        ``SaveAt.bridge_points``; ``x`` (2,) or (n, 2) must be among them.
+        """
+        if not (v.is_concrete(x) and v.is_concrete(self.points)):
+            raise ValueError("x: a deck's response at traced points is the run's bridge_*_at_points")
+        q = np.asarray(x, float)
+        if q.ndim not in (1, 2) or q.shape[-1] != 2:
+            raise ValueError(f"x: a deck's points are (x, y) pairs (m), got shape {q.shape}")
+        own = np.asarray(self.points, float).reshape(-1, 2) if self.points is not None else np.zeros((0, 2))
+        cols = []
+        for p in np.atleast_2d(q):
+            hit = np.flatnonzero(np.all(own == p, axis=1))
+            if hit.size == 0 or stored is None:
+                raise ValueError(f"x: {p.tolist()} m is not one of the points the run computed, "
+                                 f"{own.tolist()} (a deck's response is computed inside the time loop, at "
+                                 f"SaveAt(bridge_points=...))")
+            cols.append(int(hit[0]))
+        out = jnp.asarray(stored)[:, np.asarray(cols, int)]
+        return out[:, 0] if q.ndim == 1 else out
+
     def _field(self, modal, x):
-        if self.n_elements == 0:
-            raise ValueError("x: a deck's response is read at (x, y) points: give them as SaveAt(bridge_points=...)")
         x_arr = jnp.atleast_1d(jnp.asarray(x, self.t.dtype))
         shapes = interpolate(self.mode_shapes, x_arr, self.length, self.n_elements)  # (nx, n_modes)
         out = modal @ shapes.T
@@ -293,9 +316,14 @@ class Result:
                             ) -> Float[Array, " n_t"] | Float[Array, "n_t n_points"]:
         """Total beam deflection (m, static sag included) at ``x`` (m): (n_t,) or (n_t, len(x)).
 
+        On a deck (``n_elements`` 0) ``x`` is an (x, y) pair (m) or (n, 2)
+        pairs among the run's ``points``: their in-loop histories.
+
         With the static correction, the modes' part plus the left-out modes'
         quasi-static deflection ``−Σ_a R(x, x_a) P_a`` (``vbijax._residual_flexibility``).
         """
+        if self.n_elements == 0:
+            return self._at_run_points(self.bridge_displacement_at_points, x)
         out = self._field(self.modal_displacement, x)
         if self.residual_flexibility is None:
             return out
@@ -307,11 +335,15 @@ class Result:
     def bridge_velocity(self, x: Float[ArrayLike, ""] | Float[ArrayLike, " n_points"]
                         ) -> Float[Array, " n_t"] | Float[Array, "n_t n_points"]:
         """Beam velocity (m/s) at ``x``."""
+        if self.n_elements == 0:
+            return self._at_run_points(self.bridge_velocity_at_points, x)
         return self._field(self.modal_velocity, x)
 
     def bridge_acceleration(self, x: Float[ArrayLike, ""] | Float[ArrayLike, " n_points"]
                             ) -> Float[Array, " n_t"] | Float[Array, "n_t n_points"]:
         """Beam acceleration (m/s²) at ``x``."""
+        if self.n_elements == 0:
+            return self._at_run_points(self.bridge_acceleration_at_points, x)
         return self._field(self.modal_acceleration, x)
 
     @property
