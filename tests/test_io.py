@@ -146,7 +146,8 @@ def test_nan_result_is_not_returned_as_valid(tmp_path, saved):
     (dict(format_version=2), "metadata.format_version: this version reads 1 to 1 of 'vbijax.result', got 2"),
     (dict(n_elements="4"), "metadata.n_elements: must be an integer >= 0 (0 for a deck), got '4'"),
     (dict(n_elements=0, n_dof=None), "metadata.n_dof: a deck result needs its number of DOFs, an integer >= 1"),
-    (dict(n_elements=0), "points: a deck result's points are (x, y) pairs (m), expected shape (n_p, 2), got (2,)"),
+    (dict(n_elements=0), "metadata.n_elements: 0 marks a deck result, whose points are (x, y) pairs (m) of shape "
+                         "(n_p, 2); the file's points have shape (2,)"),
     (dict(n_elements=5), "mode_shapes: expected shape (12, 8)"),
     (dict(dof_names=["a"]), "vehicle_displacement: expected shape"),
 ])

@@ -248,6 +248,8 @@ def _simulate(args) -> None:
     from ._scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    if args.points is not None and "deck" in scenario.config:
+        raise _UserError("--points: a deck's (x, y) points are set in its file's [outputs] points")
     if args.points is not None:
         L = float(scenario.config["beam"]["length"])
         bad = [x for x in args.points if not 0.0 <= x <= L]
@@ -278,11 +280,12 @@ def _simulate(args) -> None:
     acc_b = np.asarray(result.bridge_acceleration(np.asarray(points)))
     disp_b = np.asarray(result.bridge_displacement(np.asarray(points)))
     for k, x in enumerate(points):
-        print(f"bridge x = {x:g} m: max |acceleration| {np.abs(acc_b[:, k]).max():.4g} m/s^2, "
+        at = f"(x, y) = ({x[0]:g}, {x[1]:g}) m" if isinstance(x, tuple) else f"x = {x:g} m"
+        print(f"bridge {at}: max |acceleration| {np.abs(acc_b[:, k]).max():.4g} m/s^2, "
               f"min deflection {disp_b[:, k].min():.4g} m")
     acc_v = np.asarray(result.vehicle_acceleration)
     for i, name in enumerate(result.dof_names):
-        unit = "rad/s^2" if name == "pitch" else "m/s^2"
+        unit = "rad/s^2" if name in ("pitch", "roll") else "m/s^2"
         print(f"vehicle {name}: max |acceleration| {np.abs(acc_v[:, i]).max():.4g} {unit}")
     p = np.asarray(result.contact_force)
     lift = np.asarray(result.lift_off)

@@ -319,8 +319,8 @@ def load_result(path):
         raise ResultFileError(f"{path}: length: must be > 0, got {float(arrays['length']):g}")
     points = load_points(path)
     if n_el == 0 and (points["points"].ndim != 2 or points["points"].shape[1:] != (2,)):
-        raise ResultFileError(f"{path}: points: a deck result's points are (x, y) pairs (m), expected shape "
-                              f"(n_p, 2), got {points['points'].shape}")
+        raise ResultFileError(f"{path}: metadata.n_elements: 0 marks a deck result, whose points are (x, y) "
+                              f"pairs (m) of shape (n_p, 2); the file's points have shape {points['points'].shape}")
     return Result(**arrays, **points, n_elements=n_el, dof_names=tuple(names))
 
 

@@ -37,6 +37,8 @@ from ._scenario_tables import (
     axle_offsets,
     beam_config,
     contact_config,
+    deck_config,
+    deck_outputs_config,
     integrator_config,
     outputs_config,
     road_config,
@@ -81,6 +83,7 @@ class Scenario:
     memory_estimate: int
     source: str | None = None
     inputs: dict = dataclasses.field(default_factory=dict)
+    lane_offset: float | None = None
 
     def simulate_kwargs(self) -> dict:
         """Keyword arguments of ``vbijax.simulate`` besides ``beam`` and ``vehicle``."""
@@ -91,6 +94,8 @@ class Scenario:
             kw["dtype"] = "float32"
         if self.speed is not None:
             kw.update(speed=self.speed, acceleration=self.acceleration, approach_length=self.approach_length)
+        if self.lane_offset is not None:
+            kw["lane_offset"] = self.lane_offset
         return kw
 
     def run(self):
@@ -102,12 +107,20 @@ class Scenario:
     def describe(self) -> str:
         """A few lines on what will run (for ``vbijax simulate --check``)."""
         c = self.config
-        b = c["beam"]
         vehicles = c["vehicle"] if isinstance(c["vehicle"], list) else [c["vehicle"]]
+        if "deck" in c:
+            d = c["deck"]
+            bridge = (f"deck: L = {d['length']:g} m, {d['n_girders']} girders of EI = {d['flexural_rigidity']:.4g} "
+                      f"N m^2, {d['n_elements']} elements each, damping ratio {d['damping_ratio']:g}, "
+                      f"{d['supports']} supports, {len(d['damage'])} damage zones; lane offset "
+                      f"{c['lane_offset']:g} m")
+        else:
+            b = c["beam"]
+            bridge = (f"beam: L = {b['length']:g} m, EI = {b['E'] * b['I']:.4g} N m^2, {b['mass_per_length']:g} kg/m, "
+                      f"{b['n_elements']} elements, damping ratio {b['damping_ratio']:g}, {len(b['supports'])} "
+                      f"supports, {len(b['damage'])} damage zones")
         lines = [
-            f"beam: L = {b['length']:g} m, EI = {b['E'] * b['I']:.4g} N m^2, {b['mass_per_length']:g} kg/m, "
-            f"{b['n_elements']} elements, damping ratio {b['damping_ratio']:g}, {len(b['supports'])} supports, "
-            f"{len(b['damage'])} damage zones",
+            bridge,
             f"vehicles: {', '.join(v['type'] for v in vehicles)}",
             f"road: {c['road']['type']}" + (f" class {c['road']['class']} seed {c['road']['seed']}"
                                             if c["road"]["type"] == "iso8608" else ""),
@@ -194,6 +207,26 @@ class Crossing:
     n_modes: int | str | None
     gravity: float
     precision: str
+    bridge: str = "beam"
+    lane_offset: float | None = None
+
+    @property
+    def n_dof(self) -> int:
+        """The bridge model's DOFs: 2 per beam node, 3 per deck node (w and its two slopes)."""
+        b = self.beam
+        return 2 * (b["n_elements"] + 1) if self.bridge == "beam" else 3 * b["n_girders"] * (b["n_elements"] + 1)
+
+
+def _bridge(top: Table) -> tuple[str, dict, float | None]:
+    """``("beam" or "deck", its config, lane offset m)``: exactly one of ``[beam]`` and ``[deck]``."""
+    if top.has("beam") == top.has("deck"):
+        raise ScenarioError("beam" if not top.has("beam") else "deck",
+                            "give exactly one bridge: a [beam] table or a [deck] table")
+    if top.has("beam"):
+        if top.has("lane_offset"):
+            raise ScenarioError("lane_offset", "a beam has no width: a lane offset needs a [deck]")
+        return "beam", beam_config(top.raw("beam", MISSING)), None
+    return "deck", deck_config(top.raw("deck", MISSING)), top.number("lane_offset", 0.0, unit="m")
 
 
 def read_crossing(data: Mapping) -> Crossing:
@@ -202,19 +235,19 @@ def read_crossing(data: Mapping) -> Crossing:
     for key in ("title", "description"):
         if top.has(key):
             top.string(key)
-    beam_cfg = beam_config(top.raw("beam", MISSING))
+    bridge, beam_cfg, lane_offset = _bridge(top)
     vehicle_cfg, speed, acceleration, approach, events = _vehicles(top)
     dt = top.number("dt", 1e-3, gt=0, unit="s")
     duration = top.number("duration", None, gt=0, unit="s")
     t_end = duration if duration is not None else _end_time(beam_cfg["length"], events)
-    n_dof_beam = 2 * (beam_cfg["n_elements"] + 1)
-    return Crossing(
+    crossing = Crossing(
         top=top, beam=beam_cfg, vehicle=vehicle_cfg, speed=speed, acceleration=acceleration, approach=approach,
-        events=events, dt=dt, duration=duration, n_steps=step_count(t_end, dt),
-        n_modes=_n_modes(top, n_dof_beam),
+        events=events, dt=dt, duration=duration, n_steps=step_count(t_end, dt), n_modes=None,
         gravity=top.number("gravity", 9.81, gt=0, unit="m/s^2"),
-        precision=top.choice("precision", ("float64", "float32"), "float64"),
+        precision=top.choice("precision", ("float64", "float32"), "float64"), bridge=bridge,
+        lane_offset=lane_offset,
     )
+    return dataclasses.replace(crossing, n_modes=_n_modes(top, crossing.n_dof))
 
 
 def _n_modes(top: Table, n_dof_beam: int) -> int | str | None:
@@ -264,13 +297,19 @@ def finish_scenario(data: Mapping, crossing: Crossing, travel, base_dir, source,
     """
     c = crossing
     road_cfg, profile = road_config(c.top.raw("road", None), travel, base_dir)
+    if road_cfg.get("track_width") is not None and c.bridge == "beam":
+        raise ScenarioError("road.track_width", "a two-track road needs a [deck]: a beam has one wheel line")
     integ_cfg = integrator_config(c.top.raw("integrator", {}))
     contact_cfg = contact_config(c.top.raw("contact", {}))
-    outputs_cfg = outputs_config(c.top.raw("outputs", None), c.beam["length"])
+    if c.bridge == "deck":
+        half_width = 0.5 * (c.beam["n_girders"] - 1) * (c.beam["girder_spacing"] or 0.0)
+        outputs_cfg = deck_outputs_config(c.top.raw("outputs", None), c.beam["length"], half_width)
+    else:
+        outputs_cfg = outputs_config(c.top.raw("outputs", None), c.beam["length"])
     memory = _run_memory(c, road_cfg, profile, check_memory)
     config = {
-        "title": data.get("title", ""), "description": data.get("description", ""), "beam": c.beam,
-        "vehicle": c.vehicle, "dt": c.dt, "duration": c.duration,
+        "title": data.get("title", ""), "description": data.get("description", ""), c.bridge: c.beam,
+        "lane_offset": c.lane_offset, "vehicle": c.vehicle, "dt": c.dt, "duration": c.duration,
         "n_modes": "all" if c.n_modes is None else c.n_modes, "gravity": c.gravity,
         "precision": c.precision,
         "road": road_cfg, "integrator": integ_cfg, "contact": contact_cfg, "outputs": outputs_cfg,
@@ -284,22 +323,40 @@ def finish_scenario(data: Mapping, crossing: Crossing, travel, base_dir, source,
         inputs["road.file"] = {"path": str(resolve(road_cfg["file"], base_dir)), "sha256": profile[2],
                                "n_stations": int(profile[0].size)}
     beam, vehicle, road, integrator, contact = _build(config, profile)
+    if c.bridge == "deck":
+        _check_on_deck(beam, vehicle, c.lane_offset)
     n_free = int(beam.free_dofs.size)
     if isinstance(c.n_modes, int) and c.n_modes > n_free:
         raise ScenarioError("n_modes", f"must be an integer in [1, {n_free}] (the beam's free DOFs), got {c.n_modes}")
     return Scenario(
         config=config, beam=beam, vehicle=vehicle, speed=c.speed, acceleration=c.acceleration or 0.0,
         approach_length=c.approach or 0.0, dt=c.dt, duration=c.duration, n_modes=c.n_modes, gravity=c.gravity,
-        road=road, integrator=integrator, contact=contact, points=tuple(outputs_cfg["points"]), n_steps=c.n_steps,
-        memory_estimate=memory, source=source, inputs=inputs,
+        road=road, integrator=integrator, contact=contact, n_steps=c.n_steps,
+        points=tuple(tuple(p) if isinstance(p, list) else p for p in outputs_cfg["points"]),
+        memory_estimate=memory, source=source, inputs=inputs, lane_offset=c.lane_offset,
     )
+
+
+def _check_on_deck(deck, vehicle, lane_offset: float) -> None:
+    """Every wheel on the deck's width, checked before the run (as ``simulate`` does)."""
+    from ._deck_model import check_wheel_lines
+    from ._vehicle import MovingVehicle
+
+    vehicles = vehicle if isinstance(vehicle, list) else [vehicle]
+    for v in vehicles:
+        v = v.vehicle if isinstance(v, MovingVehicle) else v
+        if hasattr(v, "lateral"):  # a moving force rides the centre line
+            try:
+                check_wheel_lines(deck, v.lateral(), lane_offset)
+            except ValueError as exc:  # its message names lane_offset already
+                raise ScenarioError("lane_offset", str(exc).removeprefix("lane_offset: ")) from None
 
 
 def _run_memory(crossing: Crossing, road_cfg: dict, profile, check: bool) -> int:
     """Bytes of the run (``memory_terms``), refused above the memory allowed when ``check``."""
     c = crossing
     vehicles = c.vehicle if isinstance(c.vehicle, list) else [c.vehicle]
-    n_dof_beam = 2 * (c.beam["n_elements"] + 1)
+    n_dof_beam = c.n_dof
     n_road = 0
     if road_cfg["type"] == "iso8608":
         n_road = road_samples(road_cfg)
@@ -366,7 +423,8 @@ def _build_vehicle(cfg: dict, key: str):
                                                                 "tyre_stiffness", "tyre_damping", "axle_offsets")),
                 tuple(params["dof_names"]), jnp.asarray(params["lateral_offsets"], dtype=float))
         else:
-            cls = {"sprung_mass": vh.SprungMass, "quarter_car": vh.QuarterCar, "half_car": vh.HalfCar}[cfg["type"]]
+            cls = {"sprung_mass": vh.SprungMass, "quarter_car": vh.QuarterCar, "half_car": vh.HalfCar,
+                   "full_car": vh.FullCar}[cfg["type"]]
             vehicle = cls(**params)
         if "speed" in cfg:
             return vh.MovingVehicle(vehicle, cfg["speed"], cfg["start"], cfg["acceleration"])
@@ -378,7 +436,7 @@ def _build(config: dict, profile):
     from ._contact import LinearContact, SmoothContact
     from ._integrator import HHT, Newmark
 
-    beam = _build_beam(config["beam"])
+    beam = _build_deck(config["deck"]) if "deck" in config else _build_beam(config["beam"])
     vc = config["vehicle"]
     vehicle = ([_build_vehicle(v, join("vehicle", i)) for i, v in enumerate(vc)] if isinstance(vc, list)
                else _build_vehicle(vc, "vehicle"))
@@ -416,6 +474,26 @@ def _build_beam(b: dict):
     return beam
 
 
+def _build_deck(d: dict):
+    """The ``Grillage`` of a normalised ``[deck]`` table, its girders' damage zones applied."""
+    from ._grillage import Grillage
+
+    with _core("deck"):
+        deck = Grillage.uniform(d["length"], d["n_girders"], d.get("girder_spacing") or 0.0, d["n_elements"],
+                                d["flexural_rigidity"], d["torsional_rigidity"], d["mass_per_length"],
+                                d["torsional_inertia"], d.get("cross_flexural_rigidity") or 0.0,
+                                d.get("cross_torsional_rigidity") or 0.0, d["cross_mass_per_length"],
+                                d["cross_torsional_inertia"], d.get("cross_spacing"), d["damping_ratio"],
+                                supports=d["supports"])
+        if d["damage"]:
+            factors = np.ones(deck.n_members)
+            for zone in d["damage"]:
+                factors = factors * np.asarray(deck.zone_factors(zone["girder"], zone["start"], zone["end"],
+                                                                 zone["loss"]))
+            deck = deck.with_stiffness_factors(factors)
+    return deck
+
+
 def _build_road(r: dict, profile):
     """The road of a normalised ``[road]`` table (``None`` for a smooth one); ``profile`` its file's (x, z, _)."""
     with _core("road"):
@@ -423,10 +501,14 @@ def _build_road(r: dict, profile):
             import jax
 
             from ._road import iso8608
+            from ._two_track import iso8608_tracks
 
-            return iso8608(jax.random.PRNGKey(r["seed"]), r["class"], r["length"], start=r["start"], dx=r["dx"],
-                           gd=r.get("gd"), n0=r["n0"], waviness=r["waviness"], band=tuple(r["band"]),
-                           dn=r.get("dn"), patch_length=r.get("patch_length"))
+            kw = dict(start=r["start"], dx=r["dx"], gd=r.get("gd"), n0=r["n0"], waviness=r["waviness"],
+                      band=tuple(r["band"]), dn=r.get("dn"), patch_length=r.get("patch_length"))
+            key = jax.random.PRNGKey(r["seed"])
+            if r.get("track_width") is not None:  # left and right tracks, the isotropic coherence between them
+                return iso8608_tracks(key, r["class"], r["length"], track_width=r["track_width"], **kw)
+            return iso8608(key, r["class"], r["length"], **kw)
         if r["type"] == "profile":
             import jax.numpy as jnp
 

@@ -37,6 +37,16 @@ VEHICLE_PARAMETERS = {
                  ("front_suspension_damping", False, "nonneg", "N s/m"),
                  ("rear_suspension_damping", False, "nonneg", "N s/m"),
                  ("front_tyre_damping", False, "nonneg", "N s/m"), ("rear_tyre_damping", False, "nonneg", "N s/m")),
+    "full_car": (("body_mass", True, "pos", "kg"), ("pitch_inertia", True, "pos", "kg m^2"),
+                 ("roll_inertia", True, "pos", "kg m^2"),
+                 ("front_axle_mass", True, "pos", "kg"), ("rear_axle_mass", True, "pos", "kg"),
+                 ("front_suspension_stiffness", True, "pos", "N/m"), ("rear_suspension_stiffness", True, "pos", "N/m"),
+                 ("front_tyre_stiffness", True, "pos", "N/m"), ("rear_tyre_stiffness", True, "pos", "N/m"),
+                 ("front_distance", True, "pos", "m"), ("rear_distance", True, "pos", "m"),
+                 ("track_width", True, "pos", "m"),
+                 ("front_suspension_damping", False, "nonneg", "N s/m"),
+                 ("rear_suspension_damping", False, "nonneg", "N s/m"),
+                 ("front_tyre_damping", False, "nonneg", "N s/m"), ("rear_tyre_damping", False, "nonneg", "N s/m")),
     "linear": (("mass", True, "matrix", "kg, kg m^2"), ("damping", False, "matrix", "N s/m"),
                ("stiffness", True, "matrix", "N/m"), ("contact_matrix", True, "matrix", "-"),
                ("tyre_stiffness", True, "pos", "N/m"), ("tyre_damping", False, "nonneg", "N s/m"),
@@ -45,15 +55,23 @@ VEHICLE_PARAMETERS = {
 }
 #: Motion keys of each entry of an array of vehicles ([[vehicle]]).
 EVENT_KEYS = ("speed", "start", "acceleration")
-TOP_KEYS = ("title", "description", "beam", "vehicle", "road", "speed", "acceleration", "approach_length", "dt",
-            "duration", "n_modes", "gravity", "precision", "integrator", "contact", "outputs")
+TOP_KEYS = ("title", "description", "beam", "deck", "vehicle", "road", "speed", "acceleration", "approach_length",
+            "lane_offset", "dt", "duration", "n_modes", "gravity", "precision", "integrator", "contact", "outputs")
 BEAM_KEYS = ("length", "E", "I", "mass_per_length", "n_elements", "damping_ratio", "supports", "damage",
              "stiffness_factors")
+DECK_KEYS = ("length", "n_girders", "girder_spacing", "n_elements", "flexural_rigidity", "torsional_rigidity",
+             "mass_per_length", "torsional_inertia", "cross_flexural_rigidity", "cross_torsional_rigidity",
+             "cross_mass_per_length", "cross_torsional_inertia", "cross_spacing", "damping_ratio", "supports",
+             "damage")
+#: Largest deck accepted: its modal analysis is a dense eigenproblem of 3 DOFs per node.
+MAX_DECK_NODES = 2000
+DECK_SUPPORTS = ("pinned", "fork", "fixed")
 SUPPORT_KINDS = {"pinned": ("position",), "roller": ("position",), "fixed": ("position",),
                  "spring": ("position", "vertical", "rotational")}
 ROAD_KINDS = {
     "smooth": (),
-    "iso8608": ("class", "seed", "length", "start", "dx", "gd", "n0", "waviness", "band", "dn", "patch_length"),
+    "iso8608": ("class", "seed", "length", "start", "dx", "gd", "n0", "waviness", "band", "dn", "patch_length",
+                "track_width"),
     "profile": ("file", "patch_length"),
 }
 INTEGRATOR_KINDS = {"hht": ("alpha",), "newmark": ("beta", "gamma")}
@@ -80,6 +98,45 @@ def beam_config(data) -> dict:
     cfg["stiffness_factors"] = (t.numbers("stiffness_factors", length=n, gt=0, le=1)
                                 if t.has("stiffness_factors") else None)
     return cfg
+
+
+def deck_config(data) -> dict:
+    """The ``[deck]`` table (``vbijax.Grillage.uniform``): geometry (m), girder and transverse members'
+    rigidities (N m^2), masses (kg/m, kg m), supports, damage zones per girder."""
+    t = Table(data, "deck", DECK_KEYS)
+    cfg = {"length": t.number("length", gt=0, unit="m"),
+           "n_girders": t.integer("n_girders", ge=1, le=50),
+           "n_elements": t.integer("n_elements", ge=1, le=MAX_ELEMENTS)}
+    n_g, n_el = cfg["n_girders"], cfg["n_elements"]
+    if n_g * (n_el + 1) > MAX_DECK_NODES:
+        raise ScenarioError("deck.n_elements", f"the deck would have {n_g * (n_el + 1)} nodes (n_girders x "
+                                               f"(n_elements + 1)), more than {MAX_DECK_NODES}")
+    cross = n_g > 1  # transverse members exist only between girders
+    cfg["girder_spacing"] = t.number("girder_spacing", MISSING if cross else None, gt=0, unit="m")
+    for name, unit in (("flexural_rigidity", "N m^2"), ("torsional_rigidity", "N m^2"),
+                       ("mass_per_length", "kg/m"), ("torsional_inertia", "kg m")):
+        cfg[name] = t.number(name, gt=0, unit=unit)
+    for name, unit in (("cross_flexural_rigidity", "N m^2"), ("cross_torsional_rigidity", "N m^2")):
+        cfg[name] = t.number(name, MISSING if cross else None, gt=0, unit=unit)
+    for name, unit in (("cross_mass_per_length", "kg/m"), ("cross_torsional_inertia", "kg m")):
+        cfg[name] = t.number(name, 0.0, ge=0, unit=unit)
+    cfg["cross_spacing"] = t.number("cross_spacing", None, gt=0, unit="m")
+    cfg["damping_ratio"] = t.number("damping_ratio", 0.0, ge=0, lt=1)
+    cfg["supports"] = t.string("supports", "pinned")
+    if cfg["supports"] not in DECK_SUPPORTS:
+        raise ScenarioError(t.key("supports"), f"unknown value {cfg['supports']!r}; allowed: one of "
+                                               f"{', '.join(DECK_SUPPORTS)} (under every girder at both ends)")
+    cfg["damage"] = [_girder_damage_zone(raw, join("deck.damage", i), cfg["length"], n_g)
+                     for i, raw in enumerate(t.array("damage", []))]
+    return cfg
+
+
+def _girder_damage_zone(raw, path: str, L: float, n_girders: int) -> dict:
+    """One entry of ``deck.damage``: girder ``girder`` losing ``loss`` of its EI from ``start`` to ``end`` (m)."""
+    zt = Table(raw, path, ("girder", "start", "end", "loss"))
+    girder = zt.integer("girder", ge=0, le=n_girders - 1)
+    zone = _damage_zone({k: v for k, v in raw.items() if k != "girder"}, path, L)
+    return {"girder": girder, **zone}
 
 
 def _support(raw, path: str, L: float, le: float) -> dict:
@@ -181,7 +238,7 @@ def axle_offsets(cfg) -> list[float]:
         f, o = cfg["force"], cfg["axle_offsets"]
         n = max(len(f) if isinstance(f, list) else 1, len(o) if isinstance(o, list) else 1)
         return list(o) if isinstance(o, list) else [o] * n
-    if kind == "half_car":
+    if kind in ("half_car", "full_car"):  # a full car's left and right wheels share their axle's offset
         return [0.0, cfg["front_distance"] + cfg["rear_distance"]]
     if kind == "linear":
         return list(cfg["axle_offsets"])
@@ -190,7 +247,7 @@ def axle_offsets(cfg) -> list[float]:
 
 def vehicle_dofs(cfg) -> int:
     """Degrees of freedom of a vehicle config (0 for moving forces)."""
-    return {"moving_force": 0, "sprung_mass": 1, "quarter_car": 2, "half_car": 4}.get(cfg["type"]) \
+    return {"moving_force": 0, "sprung_mass": 1, "quarter_car": 2, "half_car": 4, "full_car": 7}.get(cfg["type"]) \
         if cfg["type"] != "linear" else len(cfg["mass"])
 
 
@@ -252,6 +309,7 @@ def _iso8608_road(t: Table, travel) -> dict:
     cfg["band"] = band
     cfg["dn"] = t.number("dn", None, gt=0, unit="cycles/m")
     cfg["patch_length"] = t.number("patch_length", None, gt=0, unit="m")
+    cfg["track_width"] = t.number("track_width", None, gt=0, unit="m")
     n_x = road_samples(cfg)
     if n_x > MAX_ROAD_SAMPLES:
         raise ScenarioError(t.key("dx"), f"the road would have {n_x} samples (length/dx + 1), more than "
@@ -289,6 +347,23 @@ def contact_config(data) -> dict:
         cfg["smoothing_length"] = ct.number("smoothing_length", 1e-4, gt=0, unit="m")
         cfg["iterations"] = ct.integer("iterations", 8, ge=1, le=100)
     return cfg
+
+
+def deck_outputs_config(data, L: float, half_width: float) -> dict:
+    """The ``[outputs]`` table on a deck: (x, y) ``points`` (m) in [0, L] x [-half_width, half_width]
+    (default midspan on the centre line), ``csv``."""
+    t = Table({} if data is None else data, "outputs", OUTPUT_KEYS)
+    raw = t.raw("points", [[0.5 * L, 0.0]])
+    if not isinstance(raw, list) or not raw:
+        raise ScenarioError(t.key("points"), f"must be a non-empty array of [x, y] pairs (m), got {what(raw)}")
+    points = []
+    for i, pair in enumerate(raw):
+        key = join(t.key("points"), i)
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise ScenarioError(key, f"must be an [x, y] pair (m) on a deck, got {what(pair)}")
+        points.append([number(join(key, 0), pair[0], ge=0, le=L, unit="m"),
+                       number(join(key, 1), pair[1], ge=-half_width, le=half_width, unit="m")])
+    return {"points": points, "csv": t.boolean("csv", False)}
 
 
 def outputs_config(data, L: float) -> dict:

@@ -110,6 +110,9 @@ def parse_sweep(data: Mapping, *, base_dir=None, source: str | None = None) -> S
     base, st = _sweep_tables(data)
     # The base scenario's crossing first: its speed is the default sweep speed.
     crossing = read_crossing(base)
+    if crossing.bridge == "deck":
+        raise ScenarioError("deck", "a sweep file's damage grid is a beam's: sweep a deck with vb.sweep in Python "
+                                    "(its factors per girder member), or describe one crossing without [sweep]")
     config = _sweep_config(st, crossing, base.get("road"))
     n_steps, travel = _run_length(crossing, config["speeds"])
     # The base scenario's own memory is not checked: a sweep's is, per chunk.

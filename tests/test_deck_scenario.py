@@ -1,0 +1,98 @@
+"""Scenario files on a deck: [deck], a full car in a lane, a two-track road, (x, y) outputs, errors by key."""
+
+import copy
+
+import jax
+import numpy as np
+import pytest
+from test_scenario import SMALL, error_of
+
+import vbijax as vb
+
+FULL_CAR = dict(body_mass=12404.0, pitch_inertia=172160.0, roll_inertia=31000.0, front_axle_mass=362.7,
+                rear_axle_mass=362.7, front_suspension_stiffness=363906.0, rear_suspension_stiffness=984517.0,
+                front_tyre_stiffness=986450.0, rear_tyre_stiffness=2367500.0, front_distance=1.5,
+                rear_distance=1.5, track_width=1.5)
+DECK = dict(length=8.0, n_girders=3, girder_spacing=1.5, n_elements=4, flexural_rigidity=5e9,
+            torsional_rigidity=5e8, mass_per_length=4000.0, torsional_inertia=500.0, cross_flexural_rigidity=1e9,
+            cross_torsional_rigidity=1e8, damping_ratio=0.02)
+#: A small deck crossing (3 girders of 4 elements, 4 ms steps): cheap to build and to run.
+SMALL_DECK = {
+    "speed": 10.0, "dt": 4e-3, "lane_offset": 0.75, "n_modes": 8,
+    "deck": {**DECK, "damage": [{"girder": 2, "start": 2.0, "end": 4.0, "loss": 0.3}]},
+    "vehicle": {"type": "full_car", **FULL_CAR},
+    "road": {"type": "iso8608", "class": "A", "seed": 4, "dx": 0.05, "track_width": 1.5},
+    "outputs": {"points": [[4.0, 1.5], [4.0, 0.0]]},
+}
+
+
+def deck(**changes):
+    """A deep copy of SMALL_DECK with ``changes`` applied as ``{"deck.n_girders": 2}`` style paths."""
+    data = copy.deepcopy(SMALL_DECK)
+    for path, value in changes.items():
+        *head, last = path.split(".")
+        target = data
+        for key in head:
+            target = target[int(key)] if key.isdigit() else target[key]
+        if value is None:
+            del target[last]
+        else:
+            target[last] = value
+    return data
+
+
+def test_a_deck_scenario_is_its_python_objects_and_runs_as_them():
+    sc = vb.parse_scenario(deck())
+    grillage = vb.Grillage.uniform(**DECK)
+    np.testing.assert_array_equal(sc.beam.stiffness_factors,
+                                  grillage.with_stiffness_factors(grillage.zone_factors(2, 2.0, 4.0, 0.3))
+                                  .stiffness_factors)
+    assert isinstance(sc.vehicle, vb.FullCar) and sc.lane_offset == 0.75
+    assert sc.points == ((4.0, 1.5), (4.0, 0.0))
+    # The normalised config is itself a valid scenario, which normalises to itself.
+    assert vb.parse_scenario(sc.config).config == sc.config
+    assert sc.describe().splitlines()[0].startswith("deck: L = 8 m, 3 girders of EI = 5e+09 N m^2")
+    road = vb.iso8608_tracks(jax.random.PRNGKey(4), "A", sc.config["road"]["length"], track_width=1.5,
+                             start=sc.config["road"]["start"], dx=0.05)
+    ref = vb.simulate(sc.beam, vb.FullCar(**FULL_CAR), speed=10.0, dt=4e-3, lane_offset=0.75, road=road,
+                      n_modes=8, saveat=vb.SaveAt(bridge_points=[(4.0, 1.5), (4.0, 0.0)]))
+    res = sc.run()
+    for name in ("vehicle_acceleration", "contact_force", "road_elevation", "bridge_acceleration_at_points"):
+        np.testing.assert_array_equal(np.asarray(getattr(res, name)), np.asarray(getattr(ref, name)), err_msg=name)
+    # Two tracks: the left and right wheels ride different profiles.
+    assert not np.allclose(np.asarray(res.road_elevation)[:, 0], np.asarray(res.road_elevation)[:, 1])
+
+
+def test_a_one_girder_deck_needs_no_spacing_and_takes_an_in_plane_vehicle():
+    data = deck(**{"deck.n_girders": 1, "deck.girder_spacing": None, "deck.cross_flexural_rigidity": None,
+                   "deck.cross_torsional_rigidity": None, "deck.damage": [], "lane_offset": 0.0,
+                   "road.track_width": None, "outputs.points": [[4.0, 0.0]], "deck.supports": "fork"})
+    data["vehicle"] = SMALL["vehicle"]
+    sc = vb.parse_scenario(data)
+    assert sc.beam.n_girders == 1 and sc.vehicle.dof_names == ("bounce", "pitch", "front_axle", "rear_axle")
+
+
+@pytest.mark.parametrize("data, message", [
+    ({**deck(), "beam": SMALL["beam"]}, "deck: give exactly one bridge: a [beam] table or a [deck] table"),
+    (deck(deck=None), "beam: give exactly one bridge"),
+    ({**SMALL, "lane_offset": 1.0}, "lane_offset: a beam has no width: a lane offset needs a [deck]"),
+    ({**SMALL, "road": {**SMALL["road"], "track_width": 1.5}}, "road.track_width: a two-track road needs a [deck]"),
+    (deck(**{"deck.damage.0.girder": 3}), "deck.damage[0].girder: must be an integer in [0, 2], got 3"),
+    (deck(**{"deck.supports": "roller"}), "deck.supports: unknown value 'roller'; allowed: one of pinned, fork, fixed"),
+    (deck(**{"deck.girder_spacing": None}), "deck.girder_spacing: missing (required)"),
+    (deck(**{"deck.cross_spacing": 1.5}), "deck: cross_spacing"),
+    (deck(lane_offset=1.0), "lane_offset: puts wheels at y = [1.75, 0.25, 1.75, 0.25] m, off the deck's width "
+                            "[-1.5, 1.5] m"),
+    (deck(**{"outputs.points": [[4.0, 2.0]]}), "outputs.points[0][1]: must be in [-1.5, 1.5], got 2"),
+    (deck(**{"outputs.points": [4.0]}), "outputs.points[0]: must be an [x, y] pair (m) on a deck, got"),
+    (deck(n_modes=200), "n_modes: must be an integer in [1, 45]"),
+    (deck(**{"vehicle.roll_inertia": -1.0}), "vehicle.roll_inertia: must be > 0, got -1"),
+])
+def test_deck_errors_name_the_key_path(data, message):
+    exc = error_of(data)
+    assert str(exc).startswith(message), str(exc)
+
+
+def test_a_sweep_file_on_a_deck_is_refused_by_name():
+    with pytest.raises(vb.ScenarioError, match="deck: a sweep file's damage grid is a beam's"):
+        vb.parse_sweep({**deck(), "sweep": {"severities": [0.1], "locations": [4.0], "zone_length": 2.0}})
