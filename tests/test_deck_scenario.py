@@ -93,6 +93,45 @@ def test_deck_errors_name_the_key_path(data, message):
     assert str(exc).startswith(message), str(exc)
 
 
-def test_a_sweep_file_on_a_deck_is_refused_by_name():
-    with pytest.raises(vb.ScenarioError, match="deck: a sweep file's damage grid is a beam's"):
-        vb.parse_sweep({**deck(), "sweep": {"severities": [0.1], "locations": [4.0], "zone_length": 2.0}})
+def test_a_sweep_file_on_a_deck_sweeps_zones_per_girder(tmp_path, capsys):
+    import tomli_w
+    from test_cli import run_cli
+
+    data = {**deck(), "sweep": {"severities": [0.3], "locations": [4.0], "zone_length": 2.0, "girders": [0, 2],
+                                "bridge_points": [[4.0, 1.5]], "outputs": ["vehicle_acceleration",
+                                                                           "bridge_acceleration"]}}
+    plan = vb.parse_sweep(data)
+    assert plan.n_scenarios == 3 and plan.labels["girder"] == [None, 0, 2]
+    assert "x 2 girders + healthy" in plan.describe()
+    base = np.asarray(plan.scenario.beam.stiffness_factors)
+    np.testing.assert_array_equal(plan.factors[1], base * np.asarray(plan.scenario.beam.zone_factors(0, 3.0, 5.0, 0.3)))
+    out = plan.run(progress=False, workers=1)
+    # Each crossing is the scenario's simulate with its factors, to round-off.
+    sc = plan.scenario
+    kw = dict(sc.simulate_kwargs(), saveat=vb.SaveAt(bridge_points=[(4.0, 1.5)]))
+    ref = vb.simulate(sc.beam.with_stiffness_factors(plan.factors[2]), sc.vehicle, **kw)
+    n = int(out["n_samples"][2])
+    a = np.asarray(ref.bridge_acceleration_at_points)
+    np.testing.assert_allclose(out["bridge_acceleration"][2, :n], a, rtol=0, atol=1e-9 * np.abs(a).max())
+    # The command line runs it into a store and plots it (columns per girder and zone).
+    path = tmp_path / "deck_sweep.toml"
+    path.write_text(tomli_w.dumps(data))
+    rc, _, stderr = run_cli(["sweep", path, "-o", tmp_path / "store", "--workers", "1"], capsys)
+    assert rc == 0, stderr
+    rc, _, stderr = run_cli(["plot", tmp_path / "store", "-o", tmp_path / "sweep.png", "--dpi", "40"], capsys)
+    assert rc == 0, stderr
+
+
+@pytest.mark.parametrize("changes, message", [
+    (dict(girders=[3]), "sweep.girders[0]: must be an integer in [0, 2], got 3"),
+    (dict(girders=[0, 0]), "sweep.girders: girders repeated: [0, 0]"),
+    (dict(outputs=["midspan_acceleration"]), "sweep.outputs[0]: midspan_acceleration is a beam's channel"),
+    (dict(bridge_points=[[4.0, 3.0]]), "sweep.bridge_points[0][1]: must be in [-1.5, 1.5], got 3"),
+])
+def test_deck_sweep_errors_name_the_key_path(changes, message):
+    sweep = {"severities": [0.3], "locations": [4.0], **changes}
+    with pytest.raises(vb.ScenarioError) as info:
+        vb.parse_sweep({**deck(), "sweep": sweep})
+    assert str(info.value).startswith(message), str(info.value)
+    with pytest.raises(vb.ScenarioError, match="sweep.girders: a beam has no girders"):
+        vb.parse_sweep({**SMALL, "sweep": {"severities": [0.3], "locations": [4.0], "girders": [0]}})

@@ -399,7 +399,8 @@ def _sweep_channels(sweep):
 
 def plot_sweep(sweep: dict, labels: dict, channel: str = "vehicle_acceleration", dof: int = 0, f_band=None):
     """Sweep summary: the response change (%) and the spectral-peak shift (Hz) against
-    damage location (m) and severity (EI loss, %), averaged over speeds and roads.
+    damage location (m; on a deck (girder, location), from ``labels["girder"]``) and severity
+    (EI loss, %), averaged over speeds and roads.
 
     Arguments as ``sweep_features``. Returns the figure (two heat maps).
     """
@@ -408,13 +409,16 @@ def plot_sweep(sweep: dict, labels: dict, channel: str = "vehicle_acceleration",
     damaged = [i for i, loc in enumerate(labels["location"]) if loc is not None]
     if not damaged:
         raise ValueError("labels: the sweep has no damaged crossing")
-    locs = sorted({labels["location"][i] for i in damaged})
+    # On a deck a column is a (girder, location) pair: zones at one station in different girders differ.
+    girder = labels.get("girder")
+    column = [(girder[i] if girder else 0, labels["location"][i]) for i in range(len(labels["location"]))]
+    locs = sorted({column[i] for i in damaged})
     sevs = sorted({labels["severity"][i] for i in damaged})
     grids = {}
     for name in ("change", "shift"):
         total, count = np.zeros((len(sevs), len(locs))), np.zeros((len(sevs), len(locs)))
         for i in damaged:
-            r, c = sevs.index(labels["severity"][i]), locs.index(labels["location"][i])
+            r, c = sevs.index(labels["severity"][i]), locs.index(column[i])
             total[r, c] += feats[name][i]
             count[r, c] += 1
         grids[name] = total / np.maximum(count, 1)
@@ -426,9 +430,9 @@ def plot_sweep(sweep: dict, labels: dict, channel: str = "vehicle_acceleration",
         lim = np.abs(g).max() if name == "shift" else None
         im = ax.imshow(g, origin="lower", aspect="auto", cmap="viridis" if name == "change" else "coolwarm",
                        vmin=None if lim is None else -lim, vmax=lim)
-        ax.set_xticks(range(len(locs)), [f"{x:g}" for x in locs])
+        ax.set_xticks(range(len(locs)), [f"g{g}: {x:g}" if girder else f"{x:g}" for g, x in locs])
         ax.set_yticks(range(len(sevs)), [f"{100 * s:g}" for s in sevs])
-        ax.set_xlabel("damage zone centre (m)")
+        ax.set_xlabel("girder: damage zone centre (m)" if girder else "damage zone centre (m)")
         ax.set_ylabel("EI loss (%)")
         ax.set_title(titles[name], fontsize=10)
         for r in range(len(sevs)):

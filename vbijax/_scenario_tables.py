@@ -353,17 +353,22 @@ def deck_outputs_config(data, L: float, half_width: float) -> dict:
     """The ``[outputs]`` table on a deck: (x, y) ``points`` (m) in [0, L] x [-half_width, half_width]
     (default midspan on the centre line), ``csv``."""
     t = Table({} if data is None else data, "outputs", OUTPUT_KEYS)
-    raw = t.raw("points", [[0.5 * L, 0.0]])
+    points = deck_points(t.raw("points", [[0.5 * L, 0.0]]), t.key("points"), L, half_width)
+    return {"points": points, "csv": t.boolean("csv", False)}
+
+
+def deck_points(raw, path: str, L: float, half_width: float) -> list[list[float]]:
+    """(x, y) points (m) under ``path``: a non-empty array of pairs in [0, L] x [-half_width, half_width]."""
     if not isinstance(raw, list) or not raw:
-        raise ScenarioError(t.key("points"), f"must be a non-empty array of [x, y] pairs (m), got {what(raw)}")
+        raise ScenarioError(path, f"must be a non-empty array of [x, y] pairs (m), got {what(raw)}")
     points = []
     for i, pair in enumerate(raw):
-        key = join(t.key("points"), i)
+        key = join(path, i)
         if not isinstance(pair, list) or len(pair) != 2:
             raise ScenarioError(key, f"must be an [x, y] pair (m) on a deck, got {what(pair)}")
         points.append([number(join(key, 0), pair[0], ge=0, le=L, unit="m"),
                        number(join(key, 1), pair[1], ge=-half_width, le=half_width, unit="m")])
-    return {"points": points, "csv": t.boolean("csv", False)}
+    return points
 
 
 def outputs_config(data, L: float) -> dict:

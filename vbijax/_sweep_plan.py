@@ -25,7 +25,7 @@ from ._schema import MISSING, ScenarioError, Table, choice, integer, join
 from ._vehicle import step_count
 
 SWEEP_KEYS = ("locations", "severities", "zone_length", "healthy", "speeds", "road_seeds", "outputs",
-              "bridge_points", "chunk_size")
+              "bridge_points", "chunk_size", "girders")
 MAX_SWEEP_SCENARIOS = 1_000_000
 
 
@@ -36,7 +36,8 @@ class SweepPlan:
     Scenario ``i`` has a damage zone of ``zone_length`` m centred at
     ``labels["location"][i]`` (m; ``None`` for the healthy reference) with EI
     loss ``labels["severity"][i]``, runs at ``labels["speed"][i]`` m/s on the
-    road of seed ``labels["seed"][i]`` (``None``: the base road). ``factors``
+    road of seed ``labels["seed"][i]`` (``None``: the base road); on a deck
+    the zone is in girder ``labels["girder"][i]``. ``factors``
     (n, n_elements), ``speeds`` (n,) m/s, ``road`` ``None`` / a Profile / a
     ``vbijax.RandomRoad``, ``road_keys`` (n, 2) uint32 or ``None``;
     ``config`` the normalised ``[sweep]`` table; ``n_steps`` steps of the
@@ -74,6 +75,8 @@ class SweepPlan:
                   approach_length=s.approach_length, gravity=s.gravity, chunk_size=self.chunk_size)
         if self.road_keys is not None:
             kw["road_keys"] = self.road_keys
+        if s.lane_offset is not None:
+            kw["lane_offset"] = s.lane_offset
         if s.config["precision"] == "float32":
             kw["dtype"] = "float32"
         return kw
@@ -92,11 +95,15 @@ class SweepPlan:
         return "\n".join([
             self.scenario.describe().split("\ntime:")[0],
             f"sweep: {self.n_scenarios} crossings = {len(c['locations'])} locations x {len(c['severities'])} "
-            f"severities{' + healthy' if c['healthy'] else ''}, x {len(c['speeds'])} speeds, "
+            f"severities{_girders_text(c)}{' + healthy' if c['healthy'] else ''}, x {len(c['speeds'])} speeds, "
             f"x {len(c['road_seeds']) if c.get('road_seeds') else 1} roads; zone {c['zone_length']:g} m",
             f"time: {self.n_steps} steps of {self.scenario.dt:g} s each, chunks of {self.chunk_size}",
             f"memory: about {self.memory_per_scenario * self.chunk_size / 2**20:.3g} MiB per chunk",
         ])
+
+
+def _girders_text(config: dict) -> str:
+    return f" x {len(config['girders'])} girders" if "girders" in config else ""
 
 
 def load_sweep_plan(path) -> SweepPlan:
@@ -110,9 +117,6 @@ def parse_sweep(data: Mapping, *, base_dir=None, source: str | None = None) -> S
     base, st = _sweep_tables(data)
     # The base scenario's crossing first: its speed is the default sweep speed.
     crossing = read_crossing(base)
-    if crossing.bridge == "deck":
-        raise ScenarioError("deck", "a sweep file's damage grid is a beam's: sweep a deck with vb.sweep in Python "
-                                    "(its factors per girder member), or describe one crossing without [sweep]")
     config = _sweep_config(st, crossing, base.get("road"))
     n_steps, travel = _run_length(crossing, config["speeds"])
     # The base scenario's own memory is not checked: a sweep's is, per chunk.
@@ -121,13 +125,13 @@ def parse_sweep(data: Mapping, *, base_dir=None, source: str | None = None) -> S
     check_sweep_memory(per, _n_crossings(config), config["chunk_size"], n_steps, width)
     factors, labels = _grid(scenario.beam, crossing.beam["length"], config)
     road, keys = _sweep_road(scenario, config.get("road_seeds"), labels["seed"])
-    n_el = scenario.config["beam"]["n_elements"]
+    healthy = scenario.beam.with_stiffness_factors(np.ones(factors.shape[1]))
     # The normalised base keeps its own speed; the sweep's speeds are in the [sweep] table.
     return SweepPlan(
         scenario=scenario, config=config, factors=factors, speeds=np.asarray(labels["speed"], float),
         road=road, road_keys=keys, outputs=tuple(config["outputs"]), bridge_points=tuple(config["bridge_points"]),
         chunk_size=config["chunk_size"], labels=labels, n_steps=n_steps, memory_per_scenario=per,
-        bridge_f1=float(np.asarray(scenario.beam.with_stiffness_factors(np.ones(n_el)).natural_frequencies(1))[0]),
+        bridge_f1=float(np.asarray(healthy.natural_frequencies(1))[0]),
         source=source,
     )
 
@@ -161,8 +165,12 @@ def _sweep_config(st: Table, crossing: Crossing, road) -> dict:
         "healthy": st.boolean("healthy", True),
         "speeds": st.numbers("speeds", [crossing.speed], gt=0, unit="m/s"),
     }
+    if crossing.bridge == "deck":
+        config["girders"] = _girders(st, crossing.beam["n_girders"])
+    elif st.has("girders"):
+        raise ScenarioError(st.key("girders"), "a beam has no girders: damage zones by girder need a [deck]")
     seeds = _road_seeds(st, road) if st.has("road_seeds") else None
-    outputs, points = _outputs(st, L)
+    outputs, points = _deck_outputs(st, crossing.beam) if crossing.bridge == "deck" else _outputs(st, L)
     config.update(outputs=list(outputs), bridge_points=points,
                   chunk_size=st.integer("chunk_size", 64, ge=1, le=MAX_SWEEP_SCENARIOS))
     if seeds is not None:
@@ -198,10 +206,40 @@ def _outputs(st: Table, L: float) -> tuple[list, list]:
     return outputs, points
 
 
+def _girders(st: Table, n_girders: int) -> list[int]:
+    """``sweep.girders`` on a deck: the girders (0 … n_girders − 1) whose zones are swept, default all."""
+    raw = st.array("girders", list(range(n_girders)), min_len=1)
+    girders = [integer(join(st.key("girders"), i), g, ge=0, le=n_girders - 1) for i, g in enumerate(raw)]
+    if len(set(girders)) != len(girders):
+        raise ScenarioError(st.key("girders"), f"girders repeated: {girders!r}")
+    return girders
+
+
+def _deck_outputs(st: Table, deck: dict) -> tuple[list, list]:
+    """``sweep.outputs`` and the (x, y) ``sweep.bridge_points`` (m) on a deck, which has no midspan channels."""
+    from ._saveat import CHANNELS
+    from ._scenario_tables import deck_points
+
+    outputs = st.array("outputs", ["vehicle_acceleration", "bridge_acceleration"], min_len=1)
+    for i, name in enumerate(outputs):
+        choice(join(st.key("outputs"), i), name, tuple(CHANNELS))
+        if name.startswith("midspan_"):
+            raise ScenarioError(join(st.key("outputs"), i), f"{name} is a beam's channel; on a deck use the "
+                                                            "bridge_* channels at (x, y) bridge_points")
+    if len(set(outputs)) != len(outputs):
+        raise ScenarioError(st.key("outputs"), f"channels repeated: {outputs!r}")
+    half_width = 0.5 * (deck["n_girders"] - 1) * (deck["girder_spacing"] or 0.0)
+    points = deck_points(st.raw("bridge_points", [[0.5 * deck["length"], 0.0]]), st.key("bridge_points"),
+                         deck["length"], half_width)
+    return outputs, points
+
+
 def _cases(config: dict) -> list[tuple]:
-    """The damage cases of a sweep config: (location m, or ``None`` for the healthy beam; EI loss)."""
-    cases = [(loc, sev) for loc in config["locations"] for sev in config["severities"]]
-    return [(None, 0.0)] + cases if config["healthy"] else cases
+    """The damage cases of a sweep config: (girder, or ``None`` on a beam; location m, or ``None`` for
+    the healthy bridge; EI loss)."""
+    girders = config.get("girders", [None])
+    cases = [(g, loc, sev) for g in girders for loc in config["locations"] for sev in config["severities"]]
+    return [(None, None, 0.0)] + cases if config["healthy"] else cases
 
 
 def _n_crossings(config: dict) -> int:
@@ -230,7 +268,7 @@ def _crossing_memory(scenario: Scenario, config: dict, n_steps: int) -> tuple[in
     """
     vehicle, r = scenario.config["vehicle"], scenario.config["road"]
     n_vdof, n_axles = vehicle_dofs(vehicle), len(axle_offsets(vehicle))
-    n_dof = 2 * (scenario.config["beam"]["n_elements"] + 1)
+    n_dof = int(scenario.beam.n_dof) if "deck" in scenario.config else 2 * (scenario.config["beam"]["n_elements"] + 1)
     width = sum(_channel_width(o, n_vdof, n_axles, len(config["bridge_points"])) for o in config["outputs"])
     n_road = road_samples(r) if r["type"] == "iso8608" and "road_seeds" in config else 0
     n_modes = scenario.n_modes if isinstance(scenario.n_modes, int) else n_dof  # "auto": at most all
@@ -250,24 +288,31 @@ def _channel_width(name: str, n_vdof: int, n_axles: int, n_points: int) -> int:
 
 
 def _grid(beam, L: float, config: dict) -> tuple[np.ndarray, dict]:
-    """Stiffness factors (n, n_elements) of every crossing, and its labels (location, severity, speed, seed).
+    """Stiffness factors (n, n_elements) of every crossing (a deck's: (n, n_members)), and its labels
+    (location, severity, speed, seed; on a deck also girder).
 
     Crossing ``i`` has ``beam``'s own factors times a damage zone of
     ``zone_length`` m centred at its location (clipped to the span of
-    ``L`` m); roads vary slowest, then speeds, then damage cases.
+    ``L`` m), in its girder on a deck; roads vary slowest, then speeds,
+    then damage cases.
     """
     from ._beam import zone_factors
 
     zone = config["zone_length"]
     base_f = np.asarray(beam.stiffness_factors, float)
     rows, labels = [], {"location": [], "severity": [], "speed": [], "seed": []}
+    if "girders" in config:
+        labels["girder"] = []
     for seed in config.get("road_seeds", [None]):
         for speed in config["speeds"]:
-            for loc, sev in _cases(config):
+            for girder, loc, sev in _cases(config):
                 f = base_f.copy()
                 if loc is not None:
                     lo, hi = max(0.0, loc - zone / 2), min(L, loc + zone / 2)
-                    f = f * np.asarray(zone_factors(beam, lo, hi, sev))
+                    f = f * np.asarray(zone_factors(beam, lo, hi, sev) if girder is None
+                                       else beam.zone_factors(girder, lo, hi, sev))
+                if "girder" in labels:
+                    labels["girder"].append(girder)
                 rows.append(f)
                 labels["location"].append(loc)
                 labels["severity"].append(sev)
@@ -288,6 +333,6 @@ def _sweep_road(scenario: Scenario, seeds, label_seeds) -> tuple:
     r = scenario.config["road"]
     road = RandomRoad(r["class"], r["length"], start=r["start"], dx=r["dx"], gd=r.get("gd"), n0=r["n0"],
                       waviness=r["waviness"], band=tuple(r["band"]), dn=r.get("dn"),
-                      patch_length=r.get("patch_length"))
+                      patch_length=r.get("patch_length"), track_width=r.get("track_width"))
     keys = np.stack([np.asarray(jax.random.PRNGKey(s)) for s in label_seeds]).astype(np.uint32)
     return road, keys
