@@ -135,3 +135,15 @@ def test_deck_sweep_errors_name_the_key_path(changes, message):
     assert str(info.value).startswith(message), str(info.value)
     with pytest.raises(vb.ScenarioError, match="sweep.girders: a beam has no girders"):
         vb.parse_sweep({**SMALL, "sweep": {"severities": [0.3], "locations": [4.0], "girders": [0]}})
+
+
+def test_identify_from_the_command_line_refuses_a_deck_by_name(tmp_path, capsys):
+    import tomli_w
+    from test_cli import run_cli
+
+    path = tmp_path / "deck.toml"
+    path.write_text(tomli_w.dumps(deck()))
+    data = tmp_path / "data.csv"
+    data.write_text("time,bounce\n0,0\n0.004,0\n")
+    rc, _, stderr = run_cli(["identify", data, "--scenario", path, "-o", tmp_path / "out.npz"], capsys)
+    assert rc != 0 and "deck.toml: deck: identify from the command line fits a [beam]" in stderr

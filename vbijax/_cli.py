@@ -349,6 +349,9 @@ def _identify(args) -> None:
 
     scenario = load_scenario(args.scenario)
     src = f"{args.scenario}: "
+    if "deck" in scenario.config:
+        raise _UserError(f"{src}deck: identify from the command line fits a [beam]; identify a deck in Python "
+                         "(inverse.identify with one inverse.Measurement per pass, each with its lane_offset)")
     if scenario.speed is None:
         raise _UserError(f"{src}vehicle: identify takes one [vehicle] table, not [[vehicle]]")
     if scenario.acceleration != 0.0:
