@@ -1,11 +1,9 @@
 """Scenario files on a deck: [deck], a full car in a lane, a two-track road, (x, y) outputs, errors by key."""
 
-import copy
-
 import jax
 import numpy as np
 import pytest
-from test_scenario import SMALL, error_of
+from test_scenario import SMALL, changed, error_of
 
 import vbijax as vb
 
@@ -28,17 +26,7 @@ SMALL_DECK = {
 
 def deck(**changes):
     """A deep copy of SMALL_DECK with ``changes`` applied as ``{"deck.n_girders": 2}`` style paths."""
-    data = copy.deepcopy(SMALL_DECK)
-    for path, value in changes.items():
-        *head, last = path.split(".")
-        target = data
-        for key in head:
-            target = target[int(key)] if key.isdigit() else target[key]
-        if value is None:
-            del target[last]
-        else:
-            target[last] = value
-    return data
+    return changed(SMALL_DECK, **changes)
 
 
 def test_a_deck_scenario_is_its_python_objects_and_runs_as_them():

@@ -44,16 +44,25 @@ SMALL = {
 }
 
 
-def small(**changes):
-    """A deep copy of SMALL with ``changes`` applied as ``{"beam.n_elements": 8}`` style paths."""
-    data = copy.deepcopy(SMALL)
+def changed(base, **changes):
+    """A deep copy of ``base`` with ``changes`` applied as ``{"beam.n_elements": 8}`` style paths (a value
+    ``None`` removes the key)."""
+    data = copy.deepcopy(base)
     for path, value in changes.items():
         *head, last = path.split(".")
         target = data
         for key in head:
             target = target[int(key)] if key.isdigit() else target[key]
-        target[last] = value
+        if value is None:
+            del target[last]
+        else:
+            target[last] = value
     return data
+
+
+def small(**changes):
+    """A deep copy of SMALL with ``changes`` applied as ``{"beam.n_elements": 8}`` style paths."""
+    return changed(SMALL, **changes)
 
 
 def without(path):

@@ -21,6 +21,15 @@ MAX_ELEMENTS = 2000
 #: Largest ISO 8608 road: samples along x and spectral lines (the harmonic sum costs their product).
 MAX_ROAD_SAMPLES = 2_000_000
 MAX_ROAD_FREQUENCIES = 100_000
+#: Half-car parameters (the full car's are these per wheel, with roll inertia and track width).
+_HALF_CAR = (("body_mass", True, "pos", "kg"), ("pitch_inertia", True, "pos", "kg m^2"),
+             ("front_axle_mass", True, "pos", "kg"), ("rear_axle_mass", True, "pos", "kg"),
+             ("front_suspension_stiffness", True, "pos", "N/m"), ("rear_suspension_stiffness", True, "pos", "N/m"),
+             ("front_tyre_stiffness", True, "pos", "N/m"), ("rear_tyre_stiffness", True, "pos", "N/m"),
+             ("front_distance", True, "pos", "m"), ("rear_distance", True, "pos", "m"),
+             ("front_suspension_damping", False, "nonneg", "N s/m"),
+             ("rear_suspension_damping", False, "nonneg", "N s/m"),
+             ("front_tyre_damping", False, "nonneg", "N s/m"), ("rear_tyre_damping", False, "nonneg", "N s/m"))
 #: Vehicle parameters per type: (key, required?, lower bound kind, unit). "pos": > 0, "nonneg": >= 0.
 VEHICLE_PARAMETERS = {
     "moving_force": (("force", True, "pos", "N"), ("axle_offsets", False, "nonneg", "m")),
@@ -29,24 +38,10 @@ VEHICLE_PARAMETERS = {
     "quarter_car": (("body_mass", True, "pos", "kg"), ("axle_mass", True, "pos", "kg"),
                     ("suspension_stiffness", True, "pos", "N/m"), ("tyre_stiffness", True, "pos", "N/m"),
                     ("suspension_damping", False, "nonneg", "N s/m"), ("tyre_damping", False, "nonneg", "N s/m")),
-    "half_car": (("body_mass", True, "pos", "kg"), ("pitch_inertia", True, "pos", "kg m^2"),
-                 ("front_axle_mass", True, "pos", "kg"), ("rear_axle_mass", True, "pos", "kg"),
-                 ("front_suspension_stiffness", True, "pos", "N/m"), ("rear_suspension_stiffness", True, "pos", "N/m"),
-                 ("front_tyre_stiffness", True, "pos", "N/m"), ("rear_tyre_stiffness", True, "pos", "N/m"),
-                 ("front_distance", True, "pos", "m"), ("rear_distance", True, "pos", "m"),
-                 ("front_suspension_damping", False, "nonneg", "N s/m"),
-                 ("rear_suspension_damping", False, "nonneg", "N s/m"),
-                 ("front_tyre_damping", False, "nonneg", "N s/m"), ("rear_tyre_damping", False, "nonneg", "N s/m")),
-    "full_car": (("body_mass", True, "pos", "kg"), ("pitch_inertia", True, "pos", "kg m^2"),
-                 ("roll_inertia", True, "pos", "kg m^2"),
-                 ("front_axle_mass", True, "pos", "kg"), ("rear_axle_mass", True, "pos", "kg"),
-                 ("front_suspension_stiffness", True, "pos", "N/m"), ("rear_suspension_stiffness", True, "pos", "N/m"),
-                 ("front_tyre_stiffness", True, "pos", "N/m"), ("rear_tyre_stiffness", True, "pos", "N/m"),
-                 ("front_distance", True, "pos", "m"), ("rear_distance", True, "pos", "m"),
-                 ("track_width", True, "pos", "m"),
-                 ("front_suspension_damping", False, "nonneg", "N s/m"),
-                 ("rear_suspension_damping", False, "nonneg", "N s/m"),
-                 ("front_tyre_damping", False, "nonneg", "N s/m"), ("rear_tyre_damping", False, "nonneg", "N s/m")),
+    "half_car": _HALF_CAR,
+    # The half car's keys per wheel, and the body's roll inertia and the track width.
+    "full_car": _HALF_CAR[:2] + (("roll_inertia", True, "pos", "kg m^2"),) + _HALF_CAR[2:10]
+                + (("track_width", True, "pos", "m"),) + _HALF_CAR[10:],
     "linear": (("mass", True, "matrix", "kg, kg m^2"), ("damping", False, "matrix", "N s/m"),
                ("stiffness", True, "matrix", "N/m"), ("contact_matrix", True, "matrix", "-"),
                ("tyre_stiffness", True, "pos", "N/m"), ("tyre_damping", False, "nonneg", "N s/m"),
