@@ -327,7 +327,8 @@ def finish_scenario(data: Mapping, crossing: Crossing, travel, base_dir, source,
         _check_on_deck(beam, vehicle, c.lane_offset)
     n_free = int(beam.free_dofs.size)
     if isinstance(c.n_modes, int) and c.n_modes > n_free:
-        raise ScenarioError("n_modes", f"must be an integer in [1, {n_free}] (the beam's free DOFs), got {c.n_modes}")
+        raise ScenarioError("n_modes", f"must be an integer in [1, {n_free}] (the {c.bridge}'s free DOFs), got "
+                                       f"{c.n_modes}")
     return Scenario(
         config=config, beam=beam, vehicle=vehicle, speed=c.speed, acceleration=c.acceleration or 0.0,
         approach_length=c.approach or 0.0, dt=c.dt, duration=c.duration, n_modes=c.n_modes, gravity=c.gravity,
