@@ -81,6 +81,7 @@ def test_deck_errors_name_the_key_path(data, message):
     assert str(exc).startswith(message), str(exc)
 
 
+@pytest.mark.slow
 def test_a_sweep_file_on_a_deck_sweeps_zones_per_girder(tmp_path, capsys):
     import tomli_w
     from test_cli import run_cli
