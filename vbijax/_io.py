@@ -95,7 +95,7 @@ def _atomic_write(path: Path, write) -> None:
         raise
 
 
-def _deck_points(result, points) -> np.ndarray:
+def deck_points(result, points) -> np.ndarray:
     """(n_p, 2) (x, y) points (m) of a deck result: the run's own by default, else some of them."""
     own = np.zeros((0, 2)) if result.points is None else np.asarray(result.points, float).reshape(-1, 2)
     if points is None:
@@ -109,7 +109,7 @@ def _deck_points(result, points) -> np.ndarray:
 
 def _points(result, scenario, points) -> np.ndarray:
     if result.n_elements == 0:
-        return _deck_points(result, points)
+        return deck_points(result, points)
     if points is None and scenario is not None:
         points = scenario.points
     elif points is None:

@@ -45,13 +45,13 @@ def _midspan(result) -> list[float]:
 
 def _deck_points(result, points) -> list[tuple[float, float]]:
     """(x, y) points (m) to draw on a deck result: the run's own by default (its response is kept there only)."""
-    chosen = result.points if points is None else points
-    pts = np.zeros((0, 2)) if chosen is None else np.asarray(chosen, float)
-    if pts.size == 0 or pts.shape[-1] != 2 or pts.ndim > 2:
-        given = None if chosen is None else np.asarray(chosen).tolist()
-        raise ValueError(f"points: a deck result is drawn at (x, y) points (m) its run computed "
-                         f"(SaveAt(bridge_points=...)), got {given}")
-    return [(float(x), float(y)) for x, y in pts.reshape(-1, 2)]
+    from ._io import deck_points
+
+    pts = deck_points(result, points)  # the result files' rule: pairs among the run's own points
+    if pts.size == 0:
+        raise ValueError("points: a deck result is drawn at (x, y) points (m) its run computed "
+                         "(SaveAt(bridge_points=...)); this run computed none")
+    return [(float(x), float(y)) for x, y in pts]
 
 
 def _point_label(x) -> str:

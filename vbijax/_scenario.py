@@ -302,8 +302,7 @@ def finish_scenario(data: Mapping, crossing: Crossing, travel, base_dir, source,
     integ_cfg = integrator_config(c.top.raw("integrator", {}))
     contact_cfg = contact_config(c.top.raw("contact", {}))
     if c.bridge == "deck":
-        half_width = 0.5 * (c.beam["n_girders"] - 1) * (c.beam["girder_spacing"] or 0.0)
-        outputs_cfg = deck_outputs_config(c.top.raw("outputs", None), c.beam["length"], half_width)
+        outputs_cfg = deck_outputs_config(c.top.raw("outputs", None), c.beam)
     else:
         outputs_cfg = outputs_config(c.top.raw("outputs", None), c.beam["length"])
     memory = _run_memory(c, road_cfg, profile, check_memory)

@@ -344,16 +344,19 @@ def contact_config(data) -> dict:
     return cfg
 
 
-def deck_outputs_config(data, L: float, half_width: float) -> dict:
-    """The ``[outputs]`` table on a deck: (x, y) ``points`` (m) in [0, L] x [-half_width, half_width]
-    (default midspan on the centre line), ``csv``."""
+def deck_outputs_config(data, deck: dict) -> dict:
+    """The ``[outputs]`` table on the deck of config ``deck``: (x, y) ``points`` (m) on it (default
+    midspan on the centre line), ``csv``."""
     t = Table({} if data is None else data, "outputs", OUTPUT_KEYS)
-    points = deck_points(t.raw("points", [[0.5 * L, 0.0]]), t.key("points"), L, half_width)
+    points = deck_points(t.raw("points", [[0.5 * deck["length"], 0.0]]), t.key("points"), deck)
     return {"points": points, "csv": t.boolean("csv", False)}
 
 
-def deck_points(raw, path: str, L: float, half_width: float) -> list[list[float]]:
-    """(x, y) points (m) under ``path``: a non-empty array of pairs in [0, L] x [-half_width, half_width]."""
+def deck_points(raw, path: str, deck: dict) -> list[list[float]]:
+    """(x, y) points (m) under ``path``: a non-empty array of pairs on the deck of config ``deck``, x in
+    [0, length], y within its outer girders."""
+    L = deck["length"]
+    half_width = 0.5 * (deck["n_girders"] - 1) * (deck["girder_spacing"] or 0.0)
     if not isinstance(raw, list) or not raw:
         raise ScenarioError(path, f"must be a non-empty array of [x, y] pairs (m), got {what(raw)}")
     points = []

@@ -191,15 +191,24 @@ def _road_seeds(st: Table, road) -> list[int]:
     return [integer(join(st.key("road_seeds"), i), s, ge=0, le=2**32 - 1) for i, s in enumerate(raw)]
 
 
-def _outputs(st: Table, L: float) -> tuple[list, list]:
-    """``sweep.outputs`` (channel names of ``vbijax.CHANNELS``) and ``sweep.bridge_points`` (m in [0, L])."""
+def _channels(st: Table, default: list, on_deck: bool) -> list:
+    """``sweep.outputs``: distinct channel names of ``vbijax.CHANNELS`` (no ``midspan_*`` on a deck)."""
     from ._saveat import CHANNELS
 
-    outputs = st.array("outputs", ["vehicle_acceleration", "midspan_acceleration"], min_len=1)
+    outputs = st.array("outputs", default, min_len=1)
     for i, name in enumerate(outputs):
         choice(join(st.key("outputs"), i), name, tuple(CHANNELS))
+        if on_deck and name.startswith("midspan_"):
+            raise ScenarioError(join(st.key("outputs"), i), f"{name} is a beam's channel; on a deck use the "
+                                                            "bridge_* channels at (x, y) bridge_points")
     if len(set(outputs)) != len(outputs):
         raise ScenarioError(st.key("outputs"), f"channels repeated: {outputs!r}")
+    return outputs
+
+
+def _outputs(st: Table, L: float) -> tuple[list, list]:
+    """``sweep.outputs`` (channel names of ``vbijax.CHANNELS``) and ``sweep.bridge_points`` (m in [0, L])."""
+    outputs = _channels(st, ["vehicle_acceleration", "midspan_acceleration"], on_deck=False)
     points = st.numbers("bridge_points", [], min_len=0, ge=0, le=L, unit="m")
     if any(o.startswith("bridge_") for o in outputs) and not points:
         raise ScenarioError(st.key("bridge_points"), "give positions (m) for the bridge_* channels")
@@ -217,20 +226,10 @@ def _girders(st: Table, n_girders: int) -> list[int]:
 
 def _deck_outputs(st: Table, deck: dict) -> tuple[list, list]:
     """``sweep.outputs`` and the (x, y) ``sweep.bridge_points`` (m) on a deck, which has no midspan channels."""
-    from ._saveat import CHANNELS
     from ._scenario_tables import deck_points
 
-    outputs = st.array("outputs", ["vehicle_acceleration", "bridge_acceleration"], min_len=1)
-    for i, name in enumerate(outputs):
-        choice(join(st.key("outputs"), i), name, tuple(CHANNELS))
-        if name.startswith("midspan_"):
-            raise ScenarioError(join(st.key("outputs"), i), f"{name} is a beam's channel; on a deck use the "
-                                                            "bridge_* channels at (x, y) bridge_points")
-    if len(set(outputs)) != len(outputs):
-        raise ScenarioError(st.key("outputs"), f"channels repeated: {outputs!r}")
-    half_width = 0.5 * (deck["n_girders"] - 1) * (deck["girder_spacing"] or 0.0)
-    points = deck_points(st.raw("bridge_points", [[0.5 * deck["length"], 0.0]]), st.key("bridge_points"),
-                         deck["length"], half_width)
+    outputs = _channels(st, ["vehicle_acceleration", "bridge_acceleration"], on_deck=True)
+    points = deck_points(st.raw("bridge_points", [[0.5 * deck["length"], 0.0]]), st.key("bridge_points"), deck)
     return outputs, points
 
 
@@ -268,7 +267,7 @@ def _crossing_memory(scenario: Scenario, config: dict, n_steps: int) -> tuple[in
     """
     vehicle, r = scenario.config["vehicle"], scenario.config["road"]
     n_vdof, n_axles = vehicle_dofs(vehicle), len(axle_offsets(vehicle))
-    n_dof = int(scenario.beam.n_dof) if "deck" in scenario.config else 2 * (scenario.config["beam"]["n_elements"] + 1)
+    n_dof = int(scenario.beam.n_dof)
     width = sum(_channel_width(o, n_vdof, n_axles, len(config["bridge_points"])) for o in config["outputs"])
     n_road = road_samples(r) if r["type"] == "iso8608" and "road_seeds" in config else 0
     n_modes = scenario.n_modes if isinstance(scenario.n_modes, int) else n_dof  # "auto": at most all
