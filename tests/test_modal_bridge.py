@@ -12,11 +12,11 @@ YS = np.array([-2.0, -0.5, 1.0, 3.0])
 
 
 def _cubic_field(x, y):
-    """A field the rule with slopes reproduces exactly: cubic along each line, twist linear in x
-    (w_y = c + d x + 3f y² + 3g x y²), cubic across."""
-    w = 0.3 + 0.2 * x - 0.7 * y + 0.4 * x * y + 0.05 * x**3 - 0.09 * y**3 + 0.02 * x * y**3
-    wx = 0.2 + 0.4 * y + 0.15 * x**2 + 0.02 * y**3
-    wy = -0.7 + 0.4 * x - 0.27 * y**2 + 0.06 * x * y**2
+    """A field the rule with slopes reproduces exactly: cubic along each line, twist quadratic in x
+    (w_y = c + d x + e x² + 3f y² + 3g x y²), cubic across."""
+    w = 0.3 + 0.2 * x - 0.7 * y + 0.4 * x * y + 0.05 * x**3 - 0.09 * y**3 + 0.02 * x * y**3 + 0.01 * x**2 * y
+    wx = 0.2 + 0.4 * y + 0.15 * x**2 + 0.02 * y**3 + 0.02 * x * y
+    wy = -0.7 + 0.4 * x - 0.27 * y**2 + 0.06 * x * y**2 + 0.01 * x**2
     return w, wx, wy
 
 
@@ -37,6 +37,19 @@ def test_the_rule_reproduces_the_fields_it_is_built_from():
     bilinear = (1.0 + 2.0 * gx - 3.0 * gy + 0.5 * gx * gy).reshape(-1, 1)
     got = evaluate(jnp.asarray(bilinear), *deck_weights(XS, YS, x, y, slopes=False))[:, 0]
     np.testing.assert_allclose(got, 1.0 + 2.0 * x - 3.0 * y + 0.5 * x * y, rtol=1e-13, atol=1e-13)
+
+
+def test_the_rule_is_smooth_across_stations_off_the_girder_lines():
+    # The twist is read C¹ along x (the quadratic slopes of vbijax._deck_field), so the field's x-slope
+    # at a station is the same from both sides: one-sided quotients over δ differ by O(δ·w_xx) (a kink
+    # would leave O(1)) plus round-off O(ε/δ).
+    field = jnp.asarray(np.random.default_rng(2).normal(size=(3 * XS.size * YS.size, 1)))
+    delta = 1e-6
+    for y in (-1.3, 0.2, 2.4):  # between girder lines
+        x = np.repeat(XS[1:-1], 3) + np.tile([-delta, 0.0, delta], XS.size - 2)
+        w = np.asarray(evaluate(field, *deck_weights(XS, YS, x, np.full(x.shape, y), slopes=True))[:, 0])
+        left, mid, right = w[0::3], w[1::3], w[2::3]
+        np.testing.assert_allclose((right - mid) / delta, (mid - left) / delta, rtol=0, atol=1e-4)
 
 
 def test_forces_enter_the_nodes_by_the_transpose():

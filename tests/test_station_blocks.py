@@ -86,7 +86,7 @@ def test_a_point_on_a_track_reads_the_deck_rule_through_the_line_values(slopes):
     y_lines = jnp.array([-2.6, 0.4, float(ys[-1])])
     rows = g.n_dof if slopes else g.n_nodes  # DOFs (w, w_x, w_y per node), or one value per node
     field = jnp.asarray(np.random.default_rng(1).normal(size=(rows, 3)))
-    index, weight = (a.reshape(-1, 2) for a in line_reduction(xs, ys, y_lines, slopes))
+    index, weight = (a.reshape(-1, a.shape[-1]) for a in line_reduction(xs, ys, y_lines, slopes))
     on_lines = _deck_model.on_tracks((index, weight), field)
     x = jnp.array([0.0, 1.3, 7.99, 12.0, 23.5, 24.0])
     for line, y in enumerate(np.asarray(y_lines)):

@@ -11,15 +11,24 @@ At (x, y) in the cell [x_i, x_{i+1}] × [y_j, y_{j+1}], with ξ = (x − x_i)/a,
 η = (y − y_j)/b, a and b the cell's sides:
 
 * **with slopes** (the rule of the grillage's own members): along each line
-  the girder's fields, w_j(x) cubic Hermite in (w, w_x) at its two nodes and
-  the twist θ_j(x) = (1 − ξ) w_y(i, j) + ξ w_y(i+1, j) linear (St Venant
-  torsion); across, cubic Hermite in (w_j, θ_j) and (w_{j+1}, θ_{j+1}):
+  the girder's deflection w_j(x), cubic Hermite in (w, w_x) at its two
+  nodes, and its twist θ_j(x) = w_y along the line, cubic Hermite in the
+  twists at the two nodes and their slopes ``θ'_i``, each the derivative at
+  station i of the quadratic through three neighbouring stations (i − 1, i,
+  i + 1; the first or last three at an end; with two stations the secant);
+  across, cubic Hermite in (w_j, θ_j) and (w_{j+1}, θ_{j+1}):
 
       w(x, y) = H₁(η) w_j(x) + b H₂(η) θ_j(x) + H₃(η) w_{j+1}(x) + b H₄(η) θ_{j+1}(x),
 
   H the Hermite cubics (``_beam.hermite``). On a girder line this is the
   girder element's field exactly, and at a station with a transverse member
-  that member's field exactly.
+  that member's field exactly. The twist is read by a C¹ rule rather than
+  the St Venant element's own linear twist: the linear twist has a kink at
+  every node, and a wheel off a girder line that crosses it gets a kick in
+  its vertical acceleration, a spurious excitation at speed/element length
+  that converges only as O(h) in the vehicle's response; the C¹ rule
+  interpolates a smooth twist to O(h³) and agrees with the linear one at
+  the nodes.
 * **without slopes**: bilinear, ``w = Σ (1 − ξ or ξ)(1 − η or η) w_corner``.
 
 With one line (a single girder) only the line's field is used and y must
@@ -30,10 +39,11 @@ done by a moving force equals the work on the nodes (energy-consistent).
 
 **Along a fixed line y** (a wheel's track) the rule with slopes separates:
 the across weights H(η) are constants of the line, so the field there is a
-beam-like field of three values per station, ``W_i = H₁ w(i, j) + H₃ w(i, j+1)``,
-``X_i`` the same of w_x, and ``T_i = b H₂ w_y(i, j) + b H₄ w_y(i, j+1)``:
+beam-like field of four values per station, ``W_i = H₁ w(i, j) + H₃ w(i, j+1)``,
+``X_i`` the same of w_x, ``T_i = b H₂ w_y(i, j) + b H₄ w_y(i, j+1)`` and ``S_i``
+the same of the twists' slopes θ'_i:
 
-    w(x, y) = N₁(ξ) W_i + N₂(ξ) X_i + N₃(ξ) W_{i+1} + N₄(ξ) X_{i+1} + (1 − ξ) T_i + ξ T_{i+1}
+    w(x, y) = N₁(ξ) (W_i + T_i) + N₂(ξ) (X_i + S_i) + N₃(ξ) (W_{i+1} + T_{i+1}) + N₄(ξ) (X_{i+1} + S_{i+1})
 
 with N the Hermite cubics in x (``line_reduction`` gives the line values as
 rows over the DOFs, ``line_weights`` where a point on the line reads them).
@@ -49,6 +59,29 @@ from jaxtyping import Array, ArrayLike, Float, Int
 from ._beam import hermite
 
 
+def twist_slope_rule(xs: Float[Array, " n_x"], k: Int[Array, "*shape"]
+                     ) -> tuple[Int[Array, "*shape 3"], Float[Array, "*shape 3"]]:
+    """The twist's slope θ'_k at station ``k`` as ``Σ weight·θ[station]`` over three stations (1/m).
+
+    The derivative at x_k of the quadratic through stations (k − 1, k, k + 1),
+    the first or last three at an end (module docstring); with two stations
+    the secant (the third weight zero).
+    """
+    n = xs.shape[0]
+    if n == 2:
+        h = xs[1] - xs[0]
+        weight = jnp.stack([-1.0 / h, 1.0 / h, jnp.zeros_like(h)])
+        return (jnp.broadcast_to(jnp.array([0, 1, 1]), k.shape + (3,)),
+                jnp.broadcast_to(weight, k.shape + (3,)))
+    p = jnp.clip(k - 1, 0, n - 3)
+    x0, x1, x2, t = xs[p], xs[p + 1], xs[p + 2], xs[k]
+    # Derivatives at t of the three Lagrange quadratics.
+    weight = jnp.stack([(2.0 * t - x1 - x2) / ((x0 - x1) * (x0 - x2)),
+                        (2.0 * t - x0 - x2) / ((x1 - x0) * (x1 - x2)),
+                        (2.0 * t - x0 - x1) / ((x2 - x0) * (x2 - x1))], axis=-1)
+    return jnp.stack([p, p + 1, p + 2], axis=-1), weight
+
+
 def _cell(grid: Float[Array, " n"], s: Float[Array, " n_points"]):
     """Cell index (0 … n − 2) and local coordinate ∈ [0, 1] of ``s`` on a sorted ``grid``."""
     i = jnp.clip(jnp.searchsorted(grid, s, side="right") - 1, 0, grid.shape[0] - 2)
@@ -62,7 +95,7 @@ def deck_weights(xs: Float[ArrayLike, " n_x"], ys: Float[ArrayLike, " n_y"], x: 
     """The rule's flat indices and weights at points (x, y) (m): ``field(x, y) = Σ weights·field[index]``.
 
     ``slopes`` True: indices into DOFs ``3·node + d`` (d = 0 w, 1 w_x, 2 w_y),
-    k = 12 (4 with one line); False: into nodes, k = 4 (2 with one line).
+    k = 24 (4 with one line; an index may repeat); False: into nodes, k = 4 (2 with one line).
     """
     xs, ys = jnp.asarray(xs), jnp.asarray(ys)
     x, y = jnp.atleast_1d(jnp.asarray(x, xs.dtype)), jnp.atleast_1d(jnp.asarray(y, xs.dtype))
@@ -84,8 +117,13 @@ def deck_weights(xs: Float[ArrayLike, " n_x"], ys: Float[ArrayLike, " n_y"], x: 
             index += [3 * left, 3 * left + 1, 3 * right, 3 * right + 1]
             weight += [w_line * hx[:, 0], w_line * hx[:, 1], w_line * hx[:, 2], w_line * hx[:, 3]]
             if ys.shape[0] > 1:
+                # The twist: Hermite in its nodal values and their slopes (twist_slope_rule).
                 index += [3 * left + 2, 3 * right + 2]
-                weight += [w_twist * (1.0 - xi), w_twist * xi]
+                weight += [w_twist * hx[:, 0], w_twist * hx[:, 2]]
+                for station, column in ((i, 1), (i + 1, 3)):
+                    at, d = twist_slope_rule(xs, station)
+                    index += [3 * (line * n_x + at[:, q]) + 2 for q in range(3)]
+                    weight += [w_twist * hx[:, column] * d[:, q] for q in range(3)]
         else:
             index += [left, right]
             weight += [w_line * (1.0 - xi), w_line * xi]
@@ -105,14 +143,15 @@ def spread(force: Float[Array, " n_points"], index: Int[Array, "n_points m"], we
 
 
 def line_reduction(xs: Float[ArrayLike, " n_x"], ys: Float[ArrayLike, " n_y"], y_lines: Float[ArrayLike, " n_l"],
-                   slopes: bool = True) -> tuple[Int[Array, "n_l n_x q 2"], Float[Array, "n_l n_x q 2"]]:
+                   slopes: bool = True) -> tuple[Int[Array, "n_l n_x q r"], Float[Array, "n_l n_x q r"]]:
     """The line values of each station on the lines ``y_lines`` as combinations of the nodal field
-    (module docstring): flat indices and weights, two per value; value ``(l, i, q)`` is entry
-    ``(l·n_x + i)·n_q + q`` of the flat line vector. With ``slopes`` n_q = 3, (W, X, T) from the DOFs
-    ``3·node + d``; without, n_q = 1, ``W_i = (1 − η) w(i, j) + η w(i, j+1)`` from the nodes."""
-    ys = jnp.asarray(ys)
+    (module docstring): flat indices and weights, r per value (unused ones weigh zero); value
+    ``(l, i, q)`` is entry ``(l·n_x + i)·n_q + q`` of the flat line vector. With ``slopes`` n_q = 4,
+    (W, X, T, S) from the DOFs ``3·node + d``, r = 6 (S reads three stations' twists on each of two
+    girders); without, n_q = 1, ``W_i = (1 − η) w(i, j) + η w(i, j+1)`` from the nodes, r = 2."""
+    xs, ys = jnp.asarray(xs), jnp.asarray(ys)
     y_lines = jnp.atleast_1d(jnp.asarray(y_lines, ys.dtype))
-    n_x = jnp.shape(xs)[0]
+    n_x = xs.shape[0]
     station = jnp.arange(n_x)
     if ys.shape[0] == 1:
         j = upper = jnp.zeros(y_lines.shape, jnp.int32)
@@ -127,16 +166,27 @@ def line_reduction(xs: Float[ArrayLike, " n_x"], ys: Float[ArrayLike, " n_y"], y
         across = jnp.stack([1.0 - eta, eta], axis=-1)[:, None, None, :]  # (n_l, 1, 1, 2)
         index = nodes[:, :, None, :]
         return index, jnp.broadcast_to(across, index.shape)
-    index = 3 * nodes[:, :, None, :] + jnp.arange(3)[None, None, :, None]  # (n_l, n_x, 3, 2)
-    across = jnp.stack([h[:, 0::2], h[:, 0::2], h[:, 1::2]], axis=1)  # (n_l, 3, 2): W, X, T
-    return index, jnp.broadcast_to(across[:, None], index.shape)
+    shape = nodes.shape[:2] + (4,)
+    at, d = twist_slope_rule(xs, station)  # (n_x, 3)
+    twist_nodes = jnp.concatenate([j[:, None, None] * n_x + at, upper[:, None, None] * n_x + at], axis=-1)
+    pad = jnp.zeros(nodes.shape[:2] + (4,), nodes.dtype)
+    index = jnp.stack([jnp.concatenate([3 * nodes + q, 3 * nodes[..., :1] + q + pad], axis=-1) for q in range(3)]
+                      + [3 * twist_nodes + 2], axis=2)  # (n_l, n_x, 4, 6)
+    zero = jnp.zeros(shape[:1] + (1, 4), ys.dtype)
+    w_pair = h[:, None, 0::2]  # (n_l, 1, 2): H₁, H₃ of the two girders' w (and w_x)
+    t_pair = h[:, None, 1::2]  # b H₂, b H₄ of their twists
+    w_rows = jnp.broadcast_to(jnp.concatenate([w_pair, zero], axis=-1), shape[:2] + (6,))
+    t_rows = jnp.broadcast_to(jnp.concatenate([t_pair, zero], axis=-1), shape[:2] + (6,))
+    s_rows = jnp.concatenate([t_pair[..., :1] * d[None], t_pair[..., 1:] * d[None]], axis=-1)  # (n_l, n_x, 6)
+    weight = jnp.stack([w_rows, w_rows, t_rows, s_rows], axis=2)
+    return index, weight
 
 
 def line_weights(xs: Float[ArrayLike, " n_x"], x: Float[ArrayLike, "*shape"], line: Int[ArrayLike, "*shape"],
                  slopes: bool = True) -> tuple[Int[Array, "*shape"], Float[Array, "*shape k"]]:
     """Points at ``x`` on lines ``line`` read k consecutive entries of the flat line vector of
     ``line_reduction``, the values at the cell's two stations: returns the first entry's index and the
-    weights, with ``slopes`` ``(N₁, N₂, 1 − ξ, N₃, N₄, ξ)`` for (W, X, T) (k = 6), without
+    weights, with ``slopes`` ``(N₁, N₂, N₁, N₂, N₃, N₄, N₃, N₄)`` for (W, X, T, S) (k = 8), without
     ``(1 − ξ, ξ)`` for W (k = 2) (module docstring)."""
     xs = jnp.asarray(xs)
     x = jnp.asarray(x, xs.dtype)
@@ -146,5 +196,6 @@ def line_weights(xs: Float[ArrayLike, " n_x"], x: Float[ArrayLike, "*shape"], li
     if not slopes:
         return first, jnp.stack([1.0 - xi, xi], axis=-1)
     hx = hermite(xi, a)
-    weight = jnp.stack([hx[..., 0], hx[..., 1], 1.0 - xi, hx[..., 2], hx[..., 3], xi], axis=-1)
-    return first * 3, weight
+    weight = jnp.stack([hx[..., 0], hx[..., 1], hx[..., 0], hx[..., 1], hx[..., 2], hx[..., 3], hx[..., 2],
+                        hx[..., 3]], axis=-1)
+    return first * 4, weight
