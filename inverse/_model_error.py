@@ -8,9 +8,11 @@ discrepancy together, and the level is estimated again at the new answer,
 from before the first fit (``with_discrepancy``), so the stage changes values,
 not structure, and runs the fit's compiled step. Where the noise explains the
 residuals nothing changes: the level stays zero and the fit is returned as
-it is. The first estimate is made only where the fit's overall χ²/datum
-exceeds 1 by more than ``Discrepancy.significance`` standard deviations of a
-χ² mean (read from the fit's objective, without a simulation).
+it is. The first estimate is always made (one simulation of every pass): a
+model error confined to a band (an undamped vehicle mode the model puts at a
+slightly wrong frequency) can stay within the noise of the overall χ²/datum
+of tens of thousands of data yet be many times the noise in its band, where
+the per-band test sees it.
 """
 
 from __future__ import annotations
@@ -79,18 +81,6 @@ def estimate_discrepancy(problem: Problem, nat: dict, settings: Discrepancy | No
     return estimate_level(names, residuals, [np.asarray(s) for s in problem.sigmas], freqs, rates, settings)
 
 
-def _fits_the_noise(problem: Problem, result: Fit, settings: Discrepancy) -> bool:
-    """Whether the fit's whole χ²/datum lies within ``significance`` standard deviations (√(2/N)) of 1.
-
-    χ² is read from the fit's objective less the penalty at its answer: no
-    simulation, so a model that fits its data costs nothing more.
-    """
-    nat = problem.natural_from_free(result.free)
-    chi2 = 2.0 * (result.value - float(problem.penalty(nat)))
-    n = sum(problem.misfit_rows(info) * problem.n_columns(info) for info in problem.passes)
-    return chi2 / n <= 1.0 + settings.significance * np.sqrt(2.0 / n)
-
-
 def fit_discrepancy(problem: Problem, result: Fit, settings: Discrepancy | None = None, *,
                     progress: bool = True) -> tuple[Problem, Fit]:
     """Estimate the model discrepancy at ``result`` and continue the fit with it: ``(problem, fit)``.
@@ -105,15 +95,13 @@ def fit_discrepancy(problem: Problem, result: Fit, settings: Discrepancy | None 
     """
     settings = checked("discrepancy", settings, Discrepancy, Discrepancy())
     check_channel_units(problem)
-    active = problem.discrepancy is not None and problem.discrepancy.active
-    if not active and _fits_the_noise(problem, result, settings):
-        return problem, result
+    given = problem
     if problem.discrepancy is None:
         problem = with_discrepancy(problem, settings)
     for _ in range(settings.rounds):
         level = estimate_discrepancy(problem, problem.natural_from_free(result.free), settings)
         if not level.active and not problem.discrepancy.active:
-            break
+            return given, result  # the noise explains the residuals in every band
         problem = dataclasses.replace(problem, discrepancy=level)
         trace = minimise(objective, problem, result.trace.params, result.optimiser,
                          precondition=result.precondition, progress=progress, desc="discrepancy")

@@ -138,3 +138,32 @@ def test_the_estimated_discrepancy_is_kept_in_the_identification_file(tmp_path, 
                                                                       "versions")})
     with pytest.raises(vb.ResultFileError, match="metadata.discrepancy: channel 'bounce'"):
         inverse.load_identification(bad)
+
+
+def test_a_discrepancy_confined_to_one_band_is_found_though_the_overall_chi2_fits_the_noise():
+    # A 60 Hz tone of amplitude A = 0.7σ on bounce, beside white noise σ known on both channels: over the
+    # record's N data it raises χ²/datum by A²/(4σ²) = 0.12, within 4 standard deviations (4·√(2/N) = 0.22)
+    # of a noise-only fit, but in the band that holds it by n·A²/(2σ²) over the band's coefficients, many
+    # times its 4σ bound. The stage estimates a level there, and only there.
+    beam = vb.Beam.uniform(n_elements=6, length=21.3, E=200e9, I=0.0842, mass_per_length=5600.0,
+                           damping_ratio=0.03)
+    car = vb.HalfCar(**HC_VEHICLE)
+    dt, sigma, tone = 4e-3, np.array([0.01, 0.003]), 60.0
+    clean = inverse.synthetic_measurement(beam, car, 20.0, dt, noise=0.0, n_modes=6)
+    t = np.asarray(clean.t)
+    rng = np.random.default_rng(5)
+    acc = np.asarray(clean.vehicle_acceleration) + sigma * rng.standard_normal((t.size, 2))
+    acc[:, 0] += 0.7 * sigma[0] * np.sin(2.0 * np.pi * tone * t)
+    record = inverse.Measurement(20.0, dt, acc, clean.channels, sigma)
+    problem = inverse.with_discrepancy(inverse.build_problem(
+        beam, car, [record], model=inverse.ModelSettings(dt=dt, n_modes=6)))
+    result = inverse.fit(problem, inverse.Optimiser(max_iter=20, n_starts=1), progress=False)
+    nat = problem.natural_from_free(result.free)
+    n_data = acc.size
+    chi2 = 2.0 * (result.value - float(problem.penalty(nat))) / n_data
+    assert chi2 < 1.0 + 4.0 * np.sqrt(2.0 / n_data)  # the overall χ² alone would call this a fit to the noise
+    problem, _ = inverse.fit_discrepancy(problem, result, progress=False)
+    level = problem.discrepancy
+    assert level.active and level.rms("pitch") == 0.0
+    low, high = level.strongest_band("bounce")
+    assert low <= tone < high
