@@ -92,6 +92,7 @@ def test_a_point_on_a_track_reads_the_deck_rule_through_the_line_values(slopes):
     for line, y in enumerate(np.asarray(y_lines)):
         want = evaluate(field, *deck_weights(xs, ys, x, jnp.full(x.shape, y), slopes=slopes))
         start, w = line_weights(xs, x, jnp.full(x.shape, line), slopes)
+        assert w.shape[-1] == (4 if slopes else 2)  # a beam-like pair per station with slopes
         got = jnp.einsum("pk,pkc->pc", w, on_lines[start[:, None] + jnp.arange(w.shape[-1])])
         # Both are the same sums of products of the nodal values, regrouped: round-off only.
         np.testing.assert_allclose(got, want, rtol=0, atol=32 * EPS * float(jnp.abs(field).max()))

@@ -39,14 +39,15 @@ done by a moving force equals the work on the nodes (energy-consistent).
 
 **Along a fixed line y** (a wheel's track) the rule with slopes separates:
 the across weights H(η) are constants of the line, so the field there is a
-beam-like field of four values per station, ``W_i = H₁ w(i, j) + H₃ w(i, j+1)``,
+beam-like field of two values per station. With ``W_i = H₁ w(i, j) + H₃ w(i, j+1)``,
 ``X_i`` the same of w_x, ``T_i = b H₂ w_y(i, j) + b H₄ w_y(i, j+1)`` and ``S_i``
 the same of the twists' slopes θ'_i:
 
     w(x, y) = N₁(ξ) (W_i + T_i) + N₂(ξ) (X_i + S_i) + N₃(ξ) (W_{i+1} + T_{i+1}) + N₄(ξ) (X_{i+1} + S_{i+1})
 
-with N the Hermite cubics in x (``line_reduction`` gives the line values as
-rows over the DOFs, ``line_weights`` where a point on the line reads them).
+with N the Hermite cubics in x: the pair (W + T, X + S) is read as a beam's
+(w, θ) (``line_reduction`` gives the pair as rows over the DOFs,
+``line_weights`` where a point on the line reads it).
 Without slopes the line has one value per station, the across-interpolated
 deflection, read linearly in x.
 """
@@ -146,9 +147,10 @@ def line_reduction(xs: Float[ArrayLike, " n_x"], ys: Float[ArrayLike, " n_y"], y
                    slopes: bool = True) -> tuple[Int[Array, "n_l n_x q r"], Float[Array, "n_l n_x q r"]]:
     """The line values of each station on the lines ``y_lines`` as combinations of the nodal field
     (module docstring): flat indices and weights, r per value (unused ones weigh zero); value
-    ``(l, i, q)`` is entry ``(l·n_x + i)·n_q + q`` of the flat line vector. With ``slopes`` n_q = 4,
-    (W, X, T, S) from the DOFs ``3·node + d``, r = 6 (S reads three stations' twists on each of two
-    girders); without, n_q = 1, ``W_i = (1 − η) w(i, j) + η w(i, j+1)`` from the nodes, r = 2."""
+    ``(l, i, q)`` is entry ``(l·n_x + i)·n_q + q`` of the flat line vector. With ``slopes`` n_q = 2,
+    the beam-like pair (W + T, X + S) from the DOFs ``3·node + d``, r = 8 (X + S reads two girders'
+    w_x and three stations' twists on each; W + T four entries and four zero weights); without,
+    n_q = 1, ``W_i = (1 − η) w(i, j) + η w(i, j+1)`` from the nodes, r = 2."""
     xs, ys = jnp.asarray(xs), jnp.asarray(ys)
     y_lines = jnp.atleast_1d(jnp.asarray(y_lines, ys.dtype))
     n_x = xs.shape[0]
@@ -166,28 +168,25 @@ def line_reduction(xs: Float[ArrayLike, " n_x"], ys: Float[ArrayLike, " n_y"], y
         across = jnp.stack([1.0 - eta, eta], axis=-1)[:, None, None, :]  # (n_l, 1, 1, 2)
         index = nodes[:, :, None, :]
         return index, jnp.broadcast_to(across, index.shape)
-    shape = nodes.shape[:2] + (4,)
     at, d = twist_slope_rule(xs, station)  # (n_x, 3)
     twist_nodes = jnp.concatenate([j[:, None, None] * n_x + at, upper[:, None, None] * n_x + at], axis=-1)
-    pad = jnp.zeros(nodes.shape[:2] + (4,), nodes.dtype)
-    index = jnp.stack([jnp.concatenate([3 * nodes + q, 3 * nodes[..., :1] + q + pad], axis=-1) for q in range(3)]
-                      + [3 * twist_nodes + 2], axis=2)  # (n_l, n_x, 4, 6)
-    zero = jnp.zeros(shape[:1] + (1, 4), ys.dtype)
-    w_pair = h[:, None, 0::2]  # (n_l, 1, 2): H₁, H₃ of the two girders' w (and w_x)
-    t_pair = h[:, None, 1::2]  # b H₂, b H₄ of their twists
-    w_rows = jnp.broadcast_to(jnp.concatenate([w_pair, zero], axis=-1), shape[:2] + (6,))
-    t_rows = jnp.broadcast_to(jnp.concatenate([t_pair, zero], axis=-1), shape[:2] + (6,))
-    s_rows = jnp.concatenate([t_pair[..., :1] * d[None], t_pair[..., 1:] * d[None]], axis=-1)  # (n_l, n_x, 6)
-    weight = jnp.stack([w_rows, w_rows, t_rows, s_rows], axis=2)
-    return index, weight
+    # W + T: the two girders' w and twists at the station, padded to r with zero weights on w.
+    value = jnp.concatenate([3 * nodes, 3 * nodes + 2, 3 * nodes, 3 * nodes], axis=-1)  # (n_l, n_x, 8)
+    slope = jnp.concatenate([3 * nodes + 1, 3 * twist_nodes + 2], axis=-1)  # (n_l, n_x, 8)
+    index = jnp.stack([value, slope], axis=2)  # (n_l, n_x, 2, 8)
+    w_pair = jnp.broadcast_to(h[:, None, 0::2], nodes.shape)  # H₁, H₃ of the two girders' w (and w_x)
+    t_pair = jnp.broadcast_to(h[:, None, 1::2], nodes.shape)  # b H₂, b H₄ of their twists
+    value_w = jnp.concatenate([w_pair, t_pair, jnp.zeros_like(w_pair), jnp.zeros_like(w_pair)], axis=-1)
+    slope_w = jnp.concatenate([w_pair, t_pair[..., :1] * d[None], t_pair[..., 1:] * d[None]], axis=-1)
+    return index, jnp.stack([value_w, slope_w], axis=2)
 
 
 def line_weights(xs: Float[ArrayLike, " n_x"], x: Float[ArrayLike, "*shape"], line: Int[ArrayLike, "*shape"],
                  slopes: bool = True) -> tuple[Int[Array, "*shape"], Float[Array, "*shape k"]]:
     """Points at ``x`` on lines ``line`` read k consecutive entries of the flat line vector of
     ``line_reduction``, the values at the cell's two stations: returns the first entry's index and the
-    weights, with ``slopes`` ``(N₁, N₂, N₁, N₂, N₃, N₄, N₃, N₄)`` for (W, X, T, S) (k = 8), without
-    ``(1 − ξ, ξ)`` for W (k = 2) (module docstring)."""
+    weights, with ``slopes`` the Hermite ``(N₁, N₂, N₃, N₄)`` for (W + T, X + S) (k = 4), as on a beam;
+    without ``(1 − ξ, ξ)`` for W (k = 2) (module docstring)."""
     xs = jnp.asarray(xs)
     x = jnp.asarray(x, xs.dtype)
     i, xi, a = _cell(xs, x.reshape(-1))
@@ -195,7 +194,4 @@ def line_weights(xs: Float[ArrayLike, " n_x"], x: Float[ArrayLike, "*shape"], li
     first = jnp.asarray(line) * xs.shape[0] + i
     if not slopes:
         return first, jnp.stack([1.0 - xi, xi], axis=-1)
-    hx = hermite(xi, a)
-    weight = jnp.stack([hx[..., 0], hx[..., 1], hx[..., 0], hx[..., 1], hx[..., 2], hx[..., 3], hx[..., 2],
-                        hx[..., 3]], axis=-1)
-    return first * 4, weight
+    return first * 2, hermite(xi, a)

@@ -10,7 +10,7 @@ damping is ``2 ξ_k ω_k`` per mode: the Rayleigh ``α_R + β_R ω_k²`` of a
 grillage, the given ratios of a modal bridge. A grillage's truncated basis
 takes the static correction as a beam's does (``vbijax._residual_flexibility``).
 The step reads both through the wheels' tracks: each wheel runs along a fixed
-y, where the deck rule is a beam-like rule of consecutive track values (eight with slopes)
+y, where the deck rule is a beam-like rule of consecutive track values (two per station with slopes)
 (``vbijax._deck_field.line_reduction``), so the loop reads ``L Φ`` and
 ``L R Lᵀ`` by slices as on a beam (``track_reduction``, ``on_tracks``).
 """
@@ -201,14 +201,14 @@ def has_slopes(deck) -> bool:
 def track_reduction(deck, y_lines):
     """``L``, the line values of the wheels' tracks at ``y_lines`` (n_l,) as rows over the nodal field
     (``vbijax._deck_field.line_reduction``): (index, weight), each (n_L, r), n_L = n_q·n_l·n_stations
-    (n_q = 4 with slopes, r = 6; n_q = 1, r = 2 for a bilinear modal bridge)."""
+    (n_q = 2 with slopes, r = 8; n_q = 1, r = 2 for a bilinear modal bridge)."""
     return tuple(a.reshape(-1, a.shape[-1]) for a in line_reduction(*grid(deck), y_lines, has_slopes(deck)))
 
 
 def on_tracks(reduction, nodal):
     """``L · nodal`` (n_L, ...) for a nodal array (n_dof, ...): mode shapes, or rows of R.
 
-    A wheel's point on its track reads eight consecutive line values (two without slopes, ``line_rule``)
+    A wheel's point on its track reads four consecutive line values (two without slopes, ``line_rule``)
     where the deck rule reads twenty-four nodal values (four), as slices rather than gathers: the step's
     mode shapes ``L Φ`` and, under the static correction, ``L R Lᵀ`` (a fraction of R, which stays in
     cache) are read that way.
@@ -219,7 +219,7 @@ def on_tracks(reduction, nodal):
 
 def line_rule(deck, x, lines: tuple[int, ...]):
     """Contact points x (n_t, m) on their lines: the first of the k consecutive entries each reads in
-    the tracks' tables (n_t, m) and their weights (n_t, m, k), zero off the deck in x (k = 8 with
+    the tracks' tables (n_t, m) and their weights (n_t, m, k), zero off the deck in x (k = 4 with
     slopes, 2 without)."""
     start, weight = line_weights(grid(deck)[0], x, jnp.broadcast_to(jnp.asarray(lines, jnp.int32), x.shape),
                                  has_slopes(deck))
@@ -247,7 +247,7 @@ def on_track_rule(start, weight):
 def residual_deflection(residual, point_index, point_weight, index, weight, force):
     """The left-out modes' quasi-static deflection ``−Σ_a R(p, c_a(t)) P_a(t)`` (m) at the output points:
     ``(n_t, n_points)`` from ``residual`` ``R Lᵀ`` (n_dof, n_L, ``track_residual``), the points' deck rule
-    (n_p, k), the contacts' rule on their tracks (n_t, m, 6, ``on_track_rule``) and the forces (n_t, m)."""
+    (n_p, k), the contacts' rule on their tracks (n_t, m, k, ``on_track_rule``) and the forces (n_t, m)."""
     rows = jnp.einsum("pi,pid->pd", point_weight, residual[point_index])  # (n_p, n_L)
     return residual_response(rows, index, weight, force)
 

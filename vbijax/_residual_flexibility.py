@@ -70,7 +70,7 @@ def at_contacts(table: Float[Array, "n n *batch"], start: Int[Array, " n_axles *
     point a reads the k consecutive rows and columns of ``table`` from
     ``start[a]`` with the weights ``shape[a]`` (zero for a point off the
     span): on a beam R itself, k = 4 from ``2·element`` (its element's DOFs,
-    Hermite shape functions); on a deck the tracks' ``L R Lᵀ``, k = 8
+    Hermite shape functions); on a deck the tracks' ``L R Lᵀ``, k = 4
     (``vbijax._deck_model.on_tracks``). Starts shared by the batch,
     ``(n_axles,)``: one k × k slice of the table per pair; one per scenario:
     a gather of the same k² entries per pair. O(k²·n_axles²) per step.

@@ -139,7 +139,7 @@ class CoupledSystem:
     def _loop_rule(drive, beam_table, track_table):
         """(table, start (m, *batch?), weights (m, k, *batch?)) that the step reads at the contact
         points: a beam's table from ``2·element`` with the Hermite weights (k = 4); a deck's tracks'
-        table from the line rule's start (k = 8, ``vbijax._deck_model.line_rule``)."""
+        table from the line rule's start (k = 4, ``vbijax._deck_model.line_rule``)."""
         if "line_start" in drive:
             return track_table, drive["line_start"], drive["line_shape"]
         return beam_table, 2 * drive["element"], drive["shape"]
