@@ -40,6 +40,7 @@ def test_tyre_forces_are_the_vehicles_force_balance(beam, road):
     np.testing.assert_allclose(got, dynamic, rtol=0, atol=100 * EPS * np.abs(np.asarray(r.contact_force)).max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("vehicle", [vb.HalfCar(**HC_VEHICLE), vb.QuarterCar(**QUARTER)], ids=["half", "quarter"])
 def test_on_rigid_ground_the_contact_points_move_with_the_road_to_second_order(beam, road, vehicle):
     # Before the bridge the contact point is the road itself: ü_c = v² r''(x) in closed form. The recovery

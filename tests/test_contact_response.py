@@ -110,6 +110,7 @@ def test_identification_through_the_contact_points_finds_the_zone(hc_vehicle):
     assert p.shape == (f.size, 2) and np.mean(p) == pytest.approx(np.mean(result.chi2_per_channel[0]), rel=1e-9)
 
 
+@pytest.mark.slow
 def test_the_contact_response_weighs_passes_in_lanes_on_a_deck(hc_vehicle):
     # A half car in each lane of a three-girder deck, every DOF recorded with 2 % noise: at the true damage of
     # girder 0 the whitened contact residual is the noise (χ²/datum 1 within the model's own small error, the

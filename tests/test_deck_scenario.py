@@ -29,6 +29,7 @@ def deck(**changes):
     return changed(SMALL_DECK, **changes)
 
 
+@pytest.mark.slow
 def test_a_deck_scenario_is_its_python_objects_and_runs_as_them():
     sc = vb.parse_scenario(deck())
     grillage = vb.Grillage.uniform(**DECK)

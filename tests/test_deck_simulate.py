@@ -99,6 +99,7 @@ def test_vmap_over_damage_equals_a_loop_and_its_gradient_is_right():
     assert_directional_derivative(jax.grad(loss)(base) @ direction, loss, base, direction, h=5e-3)
 
 
+@pytest.mark.slow
 def test_grillage_residual_flexibility_completes_the_kept_modes():
     from vbijax._deck_model import residual_flexibility
 

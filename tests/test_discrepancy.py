@@ -80,6 +80,7 @@ def _small_problem(misfit=None):
     return inverse.build_problem(beam, car, [m], model=inverse.ModelSettings(dt=4e-3, n_modes=6), misfit=misfit)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("band", [None, (0.0, 20.0)])
 def test_a_zero_level_leaves_the_likelihood_as_it_was(band):
     # With D = 0 the spectral whitening is the noise's: the same χ² (by Parseval over the full band, and
@@ -140,6 +141,7 @@ def test_the_estimated_discrepancy_is_kept_in_the_identification_file(tmp_path, 
         inverse.load_identification(bad)
 
 
+@pytest.mark.slow
 def test_a_discrepancy_confined_to_one_band_is_found_though_the_overall_chi2_fits_the_noise():
     # A 60 Hz tone of amplitude A = 0.7σ on bounce, beside white noise σ known on both channels: over the
     # record's N data it raises χ²/datum by A²/(4σ²) = 0.12, within 4 standard deviations (4·√(2/N) = 0.22)

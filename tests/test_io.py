@@ -307,6 +307,7 @@ def deck_run():
                        saveat=vb.SaveAt(bridge_points=DECK_POINTS, sections=[(4.0, 0.75)]))
 
 
+@pytest.mark.slow
 def test_a_deck_result_round_trips_with_its_own_points(tmp_path):
     result = deck_run()
     back = vb.load_result(vb.save_result(tmp_path / "deck.npz", result))

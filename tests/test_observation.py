@@ -109,6 +109,7 @@ def _point_samples(beam, car, speed, fine_dt, record_dt, road):
     return inverse.Measurement(speed, record_dt, acc, tuple(res.dof_names), np.ones(acc.shape[1]))
 
 
+@pytest.mark.slow
 def test_richardson_extrapolation_in_the_step_raises_the_order_of_the_models_response():
     # HHT-α is second order: halving the model step quarters the error of the logged response. Richardson's
     # (4·â(dt) − â(2dt))/3 cancels that dt² term, so the extrapolated error falls at least as dt³ (an eighth per

@@ -43,6 +43,7 @@ def test_static_moment_and_shear_of_a_point_load_on_a_simple_span(damaged):
     np.testing.assert_allclose(shear, exact_v, rtol=0, atol=10 * cond * EPS * P)
 
 
+@pytest.mark.slow
 def test_a_run_carries_the_section_forces_of_its_nodal_displacements(tmp_path):
     # Without the correction the run's M and V are the rows applied to Φ q(t), to round-off.
     beam = vb.Beam.uniform(n_elements=10, **BEAM)

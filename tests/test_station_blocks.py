@@ -62,6 +62,7 @@ def test_station_blocks_are_the_assembled_matrices_and_solve_them():
     np.testing.assert_allclose(y.reshape(-1, 5), k @ rhs, rtol=0, atol=64 * EPS * np.abs(k).max() * np.abs(rhs).max())
 
 
+@pytest.mark.slow
 def test_the_subspace_step_gives_a_rayleigh_ritz_basis_of_the_damaged_deck():
     g = _deck()
     omega_exact = np.asarray(g.modes()[0])

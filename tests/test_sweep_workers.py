@@ -37,6 +37,7 @@ def fresh_pool():
     vb.shutdown_workers()
 
 
+@pytest.mark.slow
 def test_auto_weighs_the_work_by_the_basis_and_the_contacts(monkeypatch):
     # The sweep tells "auto" its crossing-steps weighed by modes × contacts (here 12 modes, 2 axles:
     # weight 1 against the reference; the whole basis of the 12-element beam, 24 modes: 1.6).
@@ -50,6 +51,7 @@ def test_auto_weighs_the_work_by_the_basis_and_the_contacts(monkeypatch):
     assert seen[0] == 4 * steps and seen[1] == pytest.approx(4 * steps * 24 * 2 / 30)
 
 
+@pytest.mark.slow
 def test_workers_give_the_in_process_numbers(fresh_pool):
     beam, veh, factors, kw = _case()
     here = vb.sweep(beam, veh, factors, workers=1, **kw)
