@@ -4,7 +4,10 @@ The issue's case: a 5-girder, 30 m grillage (girders 2 m apart, transverse
 members every 3 m); a 30 % EI loss on an outer girder (y = +4 m) over
 10.0–13.0 m; a full car in two lanes (centre lines at y = +2 m and −2 m,
 2 m track) at 8, 10 and 12 m/s; one class A two-track road, given. The data
-come from a finer grillage (60 elements per girder, dt = 0.25 ms, every mode),
+come from a finer grillage (60 elements per girder, every mode, dt = 62.5 µs:
+finer in time than the model's own default step, 0.2 ms here, since the full
+car's undamped axle hop keeps any phase drift of the integrator to the end of a
+record, and data with more of it than the model would be fitted by damage),
 low-passed and decimated as a data logger does it (``Measurement.resample``)
 to 1 kHz, with a sensor floor of 0.01 m/s² on translations and 0.003 rad/s²
 on rotations; the noise levels are estimated from the records. The
@@ -46,7 +49,7 @@ SPEEDS = (8.0, 10.0, 12.0)
 ZONE = (4, 10.0, 13.0, 0.3)  # girder, start (m), end (m), EI loss
 FLOOR = {"bounce": 0.01, "pitch": 0.003, "roll": 0.003}
 FLOOR.update({f"{a}_{s}_axle": 0.01 for a in ("front", "rear") for s in ("left", "right")})
-FINE_DT, RATE = 2.5e-4, 1000.0
+FINE_DT, RATE = 6.25e-5, 1000.0
 
 
 def records(fine, car, factors, road, channels, key):
