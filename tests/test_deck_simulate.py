@@ -58,6 +58,7 @@ def test_a_modal_bridge_from_the_grillage_reproduces_its_run():
         np.testing.assert_allclose(b, a, atol=1e-12 * np.abs(a).max(), err_msg=name)
 
 
+@pytest.mark.slow
 def test_a_symmetric_car_on_the_centre_line_does_not_roll_and_an_offset_one_does():
     deck, car = _deck(), vb.FullCar(**FULL)
     points = vb.SaveAt(bridge_points=[(L / 2, -2.5), (L / 2, 2.5)])

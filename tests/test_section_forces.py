@@ -115,6 +115,7 @@ def _deck():
                                cross_spacing=2.13, damping_ratio=0.03)
 
 
+@pytest.mark.slow
 def test_girder_moments_of_a_deck_sum_to_the_static_moment():
     # A cut between supports crosses only the girders (torsion acts about x): by the equilibrium of the
     # part left of it, the girders' moments sum to the simple span's P·b·x/L and their shears to P·b/L,
@@ -138,6 +139,7 @@ def test_girder_moments_of_a_deck_sum_to_the_static_moment():
     assert m[2, 0] > m[2, 1] > m[2, 2] > 0  # near the load, out of the damaged zone: the loaded girder carries most
 
 
+@pytest.mark.slow
 def test_a_deck_run_carries_its_girders_section_forces():
     deck = _deck()
     car = vb.FullCar(body_mass=12404.0, pitch_inertia=172160.0, roll_inertia=31000.0, front_axle_mass=362.7,

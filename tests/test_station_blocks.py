@@ -43,6 +43,7 @@ def _constrained(matrix, free):
     return out
 
 
+@pytest.mark.slow
 def test_station_blocks_are_the_assembled_matrices_and_solve_them():
     g = _deck()
     order = g._station_order().ravel()

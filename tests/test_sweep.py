@@ -269,6 +269,7 @@ def test_two_processes_share_a_store_identical_to_one(setup, tmp_path):
         np.testing.assert_array_equal(two[name], one[name])  # the same program on the same device kind
 
 
+@pytest.mark.slow
 def test_an_equal_bridge_reuses_the_compiled_chunk_and_another_does_not(setup):
     # The bridge enters the chunk's program as constants (vbijax._sweep.Constant): equal values built
     # anew share one program, other values get their own.

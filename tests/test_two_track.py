@@ -28,6 +28,7 @@ def test_isotropic_coherence_against_tabulated_bessel_values():
     assert g[0] > 0.999 and g[-1] < 1e-20 and np.all(np.diff(g) <= 0)
 
 
+@pytest.mark.slow
 def test_both_tracks_have_the_class_spectrum_and_the_cross_spectrum_of_the_model():
     # Harmonics at multiples of 1/L on stations that hold whole periods (the last station left out):
     # the DFT of each track gives each harmonic's complex amplitude exactly. Per realisation the left

@@ -122,6 +122,7 @@ def test_constructors_accept_tracers(qc_beam):
     assert np.all(np.isfinite(np.asarray(f(1200.0, 5e5, 0.2))))
 
 
+@pytest.mark.slow
 def test_ahead_of_time_lowering_takes_vehicles_and_roads(small_beam):
     # jit(f).lower rebuilds the arguments with placeholder leaves: their checks must let them pass.
     car = vb.HalfCar(**HC_VEHICLE)
