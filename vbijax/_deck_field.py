@@ -110,19 +110,21 @@ def deck_weights(xs: Float[ArrayLike, " n_x"], ys: Float[ArrayLike, " n_y"], x: 
         h = hermite(eta, b)
         lines, twists = [j, j + 1], [h[:, 1], h[:, 3]]
         across = [h[:, 0], h[:, 2]] if slopes else [1.0 - eta, eta]
+    if slopes:
+        hx = hermite(xi, a)
+        # The twists' slopes at the cell's two stations: the same stations and weights on every line.
+        ends = [(column, *twist_slope_rule(xs, station)) for station, column in ((i, 1), (i + 1, 3))]
     index, weight = [], []
     for line, w_line, w_twist in zip(lines, across, twists):
         left, right = line * n_x + i, line * n_x + i + 1
         if slopes:
-            hx = hermite(xi, a)
             index += [3 * left, 3 * left + 1, 3 * right, 3 * right + 1]
             weight += [w_line * hx[:, 0], w_line * hx[:, 1], w_line * hx[:, 2], w_line * hx[:, 3]]
             if ys.shape[0] > 1:
                 # The twist: Hermite in its nodal values and their slopes (twist_slope_rule).
                 index += [3 * left + 2, 3 * right + 2]
                 weight += [w_twist * hx[:, 0], w_twist * hx[:, 2]]
-                for station, column in ((i, 1), (i + 1, 3)):
-                    at, d = twist_slope_rule(xs, station)
+                for column, at, d in ends:
                     index += [3 * (line * n_x + at[:, q]) + 2 for q in range(3)]
                     weight += [w_twist * hx[:, column] * d[:, q] for q in range(3)]
         else:
