@@ -1,10 +1,12 @@
 """Identification on data as a drive-by campaign gives them (the campaign cases of ``identify.py``).
 
 The data: the seed half car over the verification bridge, simulated by a finer
-model than the one identified (100 elements, dt = 0.25 ms, every mode) under
-one class A road (G_d = 16e-6 m³, seen through a 0.25 m tyre patch), low-passed
-and decimated as a data logger does it (``inverse.Measurement.resample``: a
-zero-phase windowed-sinc anti-alias filter at the record's Nyquist frequency),
+model than the one identified (100 elements, every mode, dt = 62.5 µs: finer
+in time than any model step, whose dt² error would otherwise partly cancel
+against the data's own) under one class A road (G_d = 16e-6 m³, seen through
+a 0.25 m tyre patch), low-passed and decimated as a data logger does it
+(``inverse.Measurement.resample``: a zero-phase windowed-sinc anti-alias filter
+at the record's Nyquist frequency),
 then a sensor floor added at the record rate: σ = 0.01 m/s² on translations and
 0.003 rad/s² on pitch. Passes at 8, 10 and 12 m/s; the true damage is a 30 %
 EI loss over 10.0–12.5 m. The noise level is estimated from the records; the
@@ -30,7 +32,7 @@ import inverse
 import vbijax as vb
 
 FLOOR = {"bounce": 0.01, "pitch": 0.003, "front_axle": 0.01, "rear_axle": 0.01}
-FINE_DT = 2.5e-4
+FINE_DT = 6.25e-5
 PATCH = 0.25
 ALL = ("bounce", "pitch", "front_axle", "rear_axle")
 CAMPAIGN = {

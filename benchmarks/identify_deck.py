@@ -5,7 +5,7 @@ members every 3 m); a 30 % EI loss on an outer girder (y = +4 m) over
 10.0–13.0 m; a full car in two lanes (centre lines at y = +2 m and −2 m,
 2 m track) at 8, 10 and 12 m/s; one class A two-track road, given. The data
 come from a finer grillage (60 elements per girder, every mode, dt = 62.5 µs:
-finer in time than the model's own default step, 0.2 ms here, since the full
+finer in time than the model's own default step, 0.1 ms here, since the full
 car's undamped axle hop keeps any phase drift of the integrator to the end of a
 record, and data with more of it than the model would be fitted by damage),
 low-passed and decimated as a data logger does it (``Measurement.resample``)
@@ -17,7 +17,7 @@ otherwise the library's defaults.
 
 Target: the damaged girder named (the one with the largest loss) and its zone's
 ends within ±1.5 m of the truth. Run: ``python benchmarks/identify_deck.py
-[--channels bounce pitch roll] [--healthy] [--starts N]`` (``--healthy`` adds the
+[--channels bounce pitch roll] [--healthy] [--starts N] [--model-dt S]`` (``--healthy`` adds the
 undamaged deck: its largest loss and damage probability).
 """
 
@@ -98,13 +98,15 @@ def main(argv=None):
     ap.add_argument("--channels", nargs="+", default=["bounce", "pitch", "roll"])
     ap.add_argument("--healthy", action="store_true", help="also identify the undamaged deck")
     ap.add_argument("--starts", type=int, default=None, help="optimiser starts (default: the library's)")
+    ap.add_argument("--model-dt", type=float, default=None,
+                    help="the identification model's step (s); default: the library's rule (0.1 ms here)")
     args = ap.parse_args(argv)
     fine = vb.Grillage.uniform(n_elements=60, **DECK)
     model = vb.Grillage.uniform(n_elements=30, **DECK)
     car = vb.FullCar(**FULL_CAR)
     road = vb.iso8608_tracks(jax.random.PRNGKey(2024), "A", length=DECK["length"] + 14.0, start=-7.0,
                              track_width=FULL_CAR["track_width"], patch_length=0.25)
-    settings = inverse.ModelSettings(n_modes=30)
+    settings = inverse.ModelSettings(dt=args.model_dt, n_modes=30)
     print(f"Machine: {platform.processor() or platform.machine()}, jax {jax.__version__}; channels "
           f"{', '.join(args.channels)}; {len(LANES)} lanes x {len(SPEEDS)} speeds")
     cases = [("damaged", ZONE)] + ([("healthy", None)] if args.healthy else [])

@@ -34,9 +34,10 @@ import jax.numpy as jnp
 from ._measurement import _lowpass_taps, odd_reflection
 
 #: Accumulated phase error (rad) of the vehicle's highest mode over the crossing that the default model step allows:
-#: the step's dt² error biases an identified zone's severity, by about 3 points at this bound on the campaign
-#: benchmark and 12 at 0.1 rad (the identification page).
-PHASE_DRIFT = 0.025
+#: the step's dt² error biases an identified zone's shape and severity; on the campaign benchmark, against data
+#: finer in time than any model step, 0.0235 rad (0.25 ms) made a 30 % zone 17 % and 0.0059 rad (0.125 ms) 27 %
+#: (the identification page).
+PHASE_DRIFT = 0.006
 
 
 def logger_taps(cutoff: float | None, dt: float) -> tuple | None:
