@@ -112,8 +112,10 @@ def deck_weights(xs: Float[ArrayLike, " n_x"], ys: Float[ArrayLike, " n_y"], x: 
         across = [h[:, 0], h[:, 2]] if slopes else [1.0 - eta, eta]
     if slopes:
         hx = hermite(xi, a)
-        # The twists' slopes at the cell's two stations: the same stations and weights on every line.
-        ends = [(column, *twist_slope_rule(xs, station)) for station, column in ((i, 1), (i + 1, 3))]
+        # The twists' slopes at the cell's two stations: the same stations and weights on every line
+        # (a single line has no twist to read).
+        ends = [(column, *twist_slope_rule(xs, station)) for station, column in ((i, 1), (i + 1, 3))
+                if ys.shape[0] > 1]
     index, weight = [], []
     for line, w_line, w_twist in zip(lines, across, twists):
         left, right = line * n_x + i, line * n_x + i + 1
