@@ -1,24 +1,28 @@
 """Multi-start gradient-based minimisation with optax (L-BFGS or Adam).
 
-The starts run together: one jitted step advances every start by one
-iteration, and a Python loop around it checks the stopping rule and drives a
-tqdm progress bar. Inside the step the starts are mapped with
-``jax.lax.map``, not ``vmap``: L-BFGS's zoom line search is a
+The starts run together, one iteration at a time: each running start's
+iteration is one call of a jitted step, and the calls of one iteration run
+in threads, one per running start, so that the starts share the cores (one
+evaluation alone does not keep two busy; CHANGELOG). A Python loop around
+them checks the stopping rule and drives a tqdm progress bar. The starts
+are not batched with ``vmap``: L-BFGS's zoom line search is a
 ``while_loop``, and a batched ``while_loop`` runs every start for as many
-trials as the slowest one needs (each trial a full simulation). With a
-large body (three 2 700-step passes) it wedged the XLA CPU runtime of JAX
-0.10 under XLA's default CPU options; with the options importing
-vbijax sets (YNNPACK fusions off) it runs, but the vehicle-off
-benchmark took twice as long as mapped. The final objective values are
-those L-BFGS's line search computed at the final points (Adam's are evaluated
-with ``vmap``). A start stops when its objective decreased by
-less than ``tol`` over the last ``patience`` iterations (or went non-finite,
-when it is reset to its last finite point, or, with ``Optimiser.prune``, when
-it cannot catch up with the best start at its pace); from then on it is
-frozen and skipped (a ``lax.cond`` in the mapped step: no simulation). The
-step takes the problem as an argument, so repeated identifications with the
-same shapes reuse the compiled code, and so does a stage that runs fewer
-starts (``active``) or holds some unknowns (a singular preconditioner).
+trials as the slowest one needs (each trial a full simulation); with a large
+body (three 2 700-step passes) it wedged the XLA CPU runtime of JAX 0.10
+under XLA's default CPU options, and with the options importing vbijax sets
+(YNNPACK fusions off) the vehicle-off benchmark took twice as long as mapped
+one start after the other. The iterations stay in lockstep, so that which
+start stops when (``prune`` compares them at one iteration) does not depend
+on the threads' timing: a run gives the same answer every time. The final
+objective values are those L-BFGS's line search computed at the final
+points (Adam's are evaluated with ``vmap``). A start stops when its
+objective decreased by less than ``tol`` over the last ``patience``
+iterations (or went non-finite, when it is reset to its last finite point,
+or, with ``Optimiser.prune``, when it cannot catch up with the best start at
+its pace); from then on it is frozen and costs nothing. The step takes the
+problem as an argument, so repeated identifications with the same shapes
+reuse the compiled code, and so does a stage that runs fewer starts
+(``active``) or holds some unknowns (a singular preconditioner).
 
 Preconditioning: given a point ``x₀`` and a matrix ``C`` (P × P), the starts
 are moved to whitened variables ``ξ`` with ``x = x₀ + C ξ``. With ``C =
@@ -32,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 
 import jax
@@ -97,25 +102,19 @@ class Optimiser:
 
 
 @partial(jax.jit, static_argnames=("fun", "settings"))
-def _init(problem, params, active, *, fun, settings: Optimiser):
-    """The optimiser's state for every start; for L-BFGS with the objective and its gradient at the starts.
+def _init(problem, params, *, fun, settings: Optimiser):
+    """One start's optimiser state; for L-BFGS with the objective and its gradient at ``params``.
 
     L-BFGS reads the objective and gradient at its current point from its
     state, where the line search leaves them at each accepted point. They are
     evaluated here for the first iteration, so that the step holds no
     evaluation besides the line search's (``optax.value_and_grad_from_state``
     adds one more, behind a ``lax.cond``, which more than doubled the step's
-    compile time). An inactive start is not evaluated: it keeps ``inf``.
+    compile time).
     """
-    state = jax.vmap(settings.transformation().init)(params)
+    state = settings.transformation().init(params)
     if settings.method == "lbfgs":
-        f = partial(fun, problem)
-
-        def first(p, a):
-            skip = (jnp.asarray(jnp.inf, jnp.result_type(float)), jax.tree_util.tree_map(jnp.zeros_like, p))
-            return jax.lax.cond(a, lambda: jax.value_and_grad(f)(p), lambda: skip)
-
-        value, grad = jax.lax.map(lambda a: first(*a), (params, active))
+        value, grad = jax.value_and_grad(partial(fun, problem))(params)
         state = optax.tree_utils.tree_set(state, value=value, grad=grad)
     # optax's init leaves some counters weakly typed, while the update returns them strongly typed.
     return strongly_typed(state)
@@ -128,32 +127,28 @@ def strongly_typed(tree):
 
 
 @partial(jax.jit, static_argnames=("fun", "settings"))
-def _step(problem, params, state, done, last, *, fun, settings: Optimiser):
-    """One iteration of every start: returns (params, state, objective at the input params).
-
-    A frozen start (``done``) keeps its point and state and reports ``last``
-    without evaluating anything: the starts are mapped one after another, so
-    skipping it saves its simulations (a converged L-BFGS state could
-    moreover divide by a vanishing curvature pair).
-    """
+def _step(problem, params, state, *, fun, settings: Optimiser):
+    """One iteration of one start: returns (params, state, objective at the input params)."""
     opt = settings.transformation()
+    f = partial(fun, problem)
+    if settings.method == "lbfgs":
+        # At the point the last line search accepted, or the start's (``_init``).
+        value, grad = optax.tree_utils.tree_get(state, "value"), optax.tree_utils.tree_get(state, "grad")
+        updates, new_state = opt.update(grad, state, params, value=value, grad=grad, value_fn=f)
+    else:
+        value, grad = jax.value_and_grad(f)(params)
+        updates, new_state = opt.update(grad, state, params)
+    return optax.apply_updates(params, updates), new_state, value
 
-    def one(p, s):
-        f = partial(fun, problem)
-        if settings.method == "lbfgs":
-            # At the point the last line search accepted, or the start's (``_init``).
-            value, grad = optax.tree_utils.tree_get(s, "value"), optax.tree_utils.tree_get(s, "grad")
-            updates, s_new = opt.update(grad, s, p, value=value, grad=grad, value_fn=f)
-        else:
-            value, grad = jax.value_and_grad(f)(p)
-            updates, s_new = opt.update(grad, s, p)
-        return optax.apply_updates(p, updates), s_new, value
 
-    def frozen_or_step(p, s, d, v):
-        return jax.lax.cond(d, lambda: (p, s, v), lambda: one(p, s))
+def _concurrently(pool, fn, starts: list) -> dict:
+    """``{j: fn(j)}`` for the starts ``starts``, each in a thread of ``pool``, every result computed
+    (a jitted call returns before its computation ends: the thread waits for it, so that the calls
+    overlap)."""
+    def run(j):
+        return j, jax.block_until_ready(fn(j))
 
-    # lax.map, not vmap: see the module docstring (batched while_loop of the line search).
-    return jax.lax.map(lambda a: frozen_or_step(*a), (params, state, done, last))
+    return dict(pool.map(run, starts))
 
 
 @partial(jax.jit, static_argnames=("fun",))
@@ -216,12 +211,6 @@ class Trace:
     pruned: Bool[np.ndarray, " n_starts"]
 
 
-def _select(mask, a, b):
-    """Per start: ``a`` where ``mask`` else ``b`` (pytrees with a leading start axis)."""
-    sel = jnp.asarray(mask)
-    return jax.tree_util.tree_map(lambda x, y: jnp.where(sel.reshape((-1,) + (1,) * (x.ndim - 1)), x, y), a, b)
-
-
 def minimise(fun, problem, params0: dict[str, Float[ArrayLike, "n_starts ..."]], settings: Optimiser, *,
              precondition: tuple[dict, Float[ArrayLike, "n_params n_params"]] | None = None,
              active: Bool[ArrayLike, " n_starts"] | None = None, progress: bool = True,
@@ -242,30 +231,38 @@ def minimise(fun, problem, params0: dict[str, Float[ArrayLike, "n_starts ..."]],
     active = np.ones(n_starts, bool) if active is None else np.asarray(active, bool)
     if active.shape != (n_starts,) or not active.any():
         raise ValueError(f"active: must be {n_starts} bools with at least one True, got {active!r}")
-    params = last_good = params0
-    state = _init(problem, params, jnp.asarray(active), fun=fun, settings=settings)
+    # Per start: its point, its last finite point and its optimiser state (none while inactive).
+    params = [jax.tree_util.tree_map(lambda a, j=j: a[j], params0) for j in range(n_starts)]
+    last_good = list(params)
     book = _Starts.begin(active)
-    bar = tqdm(total=settings.max_iter, desc=desc, disable=not progress, leave=False)
-    try:
-        for it in range(settings.max_iter):
-            new_params, new_state, value = _step(problem, params, state, jnp.asarray(book.done),
-                                                 jnp.asarray(book.last()), fun=fun, settings=settings)
-            value = np.array(value)
-            bad = book.record(it, value, settings)
-            if np.any(bad):
-                # The current point of these starts is unusable: return them to
-                # their last finite iterate (``record`` stopped them there).
-                new_params = _select(bad, last_good, new_params)
-            last_good, params, state = params, new_params, new_state
-            finite = value[np.isfinite(value)]
-            bar.update(1)
-            bar.set_postfix(objective=f"{finite.min():.6g}" if finite.size else "nan",
-                            running=int(np.count_nonzero(~book.done)))
-            if np.all(book.done):
-                break
-    finally:
-        bar.close()
-    params, final = _final(fun, problem, params, state, last_good, book, settings)
+    with ThreadPoolExecutor(max_workers=int(np.count_nonzero(active))) as pool:
+        states = _concurrently(pool, lambda j: _init(problem, params[j], fun=fun, settings=settings),
+                               np.flatnonzero(active).tolist())
+        bar = tqdm(total=settings.max_iter, desc=desc, disable=not progress, leave=False)
+        try:
+            for it in range(settings.max_iter):
+                stepped = _concurrently(pool, lambda j: _step(problem, params[j], states[j], fun=fun,
+                                                              settings=settings),
+                                        np.flatnonzero(~book.done).tolist())
+                value = np.array(book.last(), dtype=float)  # a frozen start reports its last value
+                for j, (_, _, v) in stepped.items():
+                    value[j] = float(v)
+                bad = book.record(it, value, settings)
+                previous, last_good = last_good, list(params)
+                for j, (p, s, _) in stepped.items():
+                    # A non-finite objective: this start's point is unusable, return it to its
+                    # last finite iterate (``record`` stopped it there).
+                    params[j] = previous[j] if bad[j] else p
+                    states[j] = s
+                finite = value[np.isfinite(value)]
+                bar.update(1)
+                bar.set_postfix(objective=f"{finite.min():.6g}" if finite.size else "nan",
+                                running=int(np.count_nonzero(~book.done)))
+                if np.all(book.done):
+                    break
+        finally:
+            bar.close()
+    params, final = _final(fun, problem, params, states, last_good, book, settings)
     book.history.append(final)
     return Trace(params, final, np.asarray(book.history), book.iterations, book.converged, book.pruned)
 
@@ -335,23 +332,27 @@ class _Starts:
         return bad
 
 
-def _final(fun, problem, params, state, last_good, book: _Starts, settings: Optimiser):
-    """``(params, objective)`` at the end of ``minimise``: inactive starts at ``inf``, failed ones at their
-    last finite value, and a start whose last step diverged back at its previous point."""
+def _stack(trees: list):
+    """One pytree with a leading start axis from per-start pytrees."""
+    return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *trees)
+
+
+def _final(fun, problem, params: list, states: dict, last_good: list, book: _Starts, settings: Optimiser):
+    """``(params, objective)`` at the end of ``minimise``, params stacked over the starts: inactive
+    starts at ``inf``, failed ones at their last finite value, and a start whose last step diverged
+    back at its previous point."""
+    final = np.full(book.active.shape[0], np.inf)
+    idx = np.flatnonzero(book.active)
     if settings.method == "lbfgs":
         # The zoom line search keeps the objective at its accepted point, i.e. at the
         # final params (a separate evaluation would compile one more program).
-        final = np.array(optax.tree_utils.tree_get(state, "value"))
+        final[idx] = [float(optax.tree_utils.tree_get(states[j], "value")) for j in idx]
     else:
         # The active starts only: an inactive start is never evaluated.
-        idx = np.flatnonzero(book.active)
-        final = np.full(book.active.shape[0], np.inf)
-        final[idx] = np.asarray(_values(problem, jax.tree_util.tree_map(lambda a: a[idx], params), fun=fun))
-    final[~book.active] = np.inf
+        final[idx] = np.asarray(_values(problem, _stack([params[j] for j in idx]), fun=fun))
     final[book.failed] = book.failed_value[book.failed]
     bad = ~np.isfinite(final) & book.active & ~book.failed
-    if np.any(bad):
-        # The last step of a start still running diverged: keep its previous point.
-        params = _select(bad, last_good, params)
-        final[bad] = book.history[-1][bad]
-    return params, final
+    # The last step of a start still running diverged: keep its previous point.
+    params = [last_good[j] if bad[j] else p for j, p in enumerate(params)]
+    final[bad] = book.history[-1][bad]
+    return _stack(params), final

@@ -81,6 +81,28 @@ def test_inactive_starts_are_never_evaluated_and_the_active_one_runs_as_if_alone
         inverse.minimise(_bowl, centre, params0, lbfgs, active=[True], progress=False)
 
 
+def _rosenbrock(scale, params):
+    x = params["x"]
+    return jnp.sum(scale * (x[1:] - x[:-1] ** 2) ** 2 + (1.0 - x[:-1]) ** 2)
+
+
+def test_starts_stepped_in_threads_follow_exactly_the_paths_they_follow_alone():
+    # The starts' iterations run concurrently in threads: each start's path, objective history and
+    # stopping point must be those of the same start run on its own (no state shared between threads).
+    params0 = {"x": jnp.asarray([[-1.2, 1.0, 0.5], [0.0, 0.0, 0.0], [2.0, -1.5, 1.0]])}
+    lbfgs = inverse.Optimiser("lbfgs", max_iter=40, tol=1e-10, prune=False)
+    together = inverse.minimise(_rosenbrock, jnp.asarray(10.0), params0, lbfgs, progress=False)
+    assert together.iterations.min() > 5  # every start took steps of its own
+    for j in range(3):
+        alone = inverse.minimise(_rosenbrock, jnp.asarray(10.0), {"x": params0["x"][j:j + 1]}, lbfgs,
+                                 progress=False)
+        n = int(alone.iterations[0])
+        assert together.iterations[j] == n and together.converged[j] == alone.converged[0]
+        np.testing.assert_array_equal(np.asarray(together.params["x"][j]), np.asarray(alone.params["x"][0]))
+        np.testing.assert_array_equal(together.history[:n, j], alone.history[:n, 0])
+        assert together.values[j] == alone.values[0]
+
+
 def test_a_singular_preconditioner_holds_its_null_space():
     # x = x0 + C ξ with C = diag(1, 0): the second coordinate stays at x0 while the first is fitted.
     centre = jnp.asarray([3.0, -2.0])
