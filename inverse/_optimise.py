@@ -144,9 +144,15 @@ def _step(problem, params, state, *, fun, settings: Optimiser):
 def _concurrently(pool, fn, starts: list) -> dict:
     """``{j: fn(j)}`` for the starts ``starts``, each in a thread of ``pool``, every result computed
     (a jitted call returns before its computation ends: the thread waits for it, so that the calls
-    overlap)."""
+    overlap). JAX's settings that a ``with`` block sets hold in its own thread only: the caller's
+    precision, default device and matmul precision are set in each thread too, so that a start
+    runs as it would in the caller's thread (in float64 under ``jax.enable_x64(True)``)."""
+    x64, device = jax.config.jax_enable_x64, jax.config.jax_default_device
+    precision = jax.config.jax_default_matmul_precision
+
     def run(j):
-        return j, jax.block_until_ready(fn(j))
+        with jax.enable_x64(x64), jax.default_device(device), jax.default_matmul_precision(precision):
+            return j, jax.block_until_ready(fn(j))
 
     return dict(pool.map(run, starts))
 

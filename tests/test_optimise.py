@@ -103,6 +103,27 @@ def test_starts_stepped_in_threads_follow_exactly_the_paths_they_follow_alone():
         assert together.values[j] == alone.values[0]
 
 
+_TRACED_FLOAT = []
+
+
+def _rosenbrock_noting_precision(scale, params):
+    _TRACED_FLOAT.append(jnp.result_type(float))  # at trace time, in the thread that traces
+    return _rosenbrock(scale, params)
+
+
+def test_the_starts_threads_run_under_the_callers_precision():
+    # A `with jax.enable_x64(...)` block holds in its own thread only: the starts' threads must
+    # trace and run as the caller's does (here float32 inside a float64 process).
+    _TRACED_FLOAT.clear()
+    lbfgs = inverse.Optimiser("lbfgs", max_iter=5, prune=False)
+    with jax.enable_x64(False):
+        params0 = {"x": jnp.asarray([[-1.2, 1.0], [0.0, 0.0]])}
+        trace = inverse.minimise(_rosenbrock_noting_precision, jnp.asarray(10.0), params0, lbfgs, progress=False)
+    assert _TRACED_FLOAT and set(_TRACED_FLOAT) == {np.dtype("float32")}
+    assert trace.params["x"].dtype == jnp.float32
+    assert jnp.asarray(1.0).dtype == jnp.float64  # the process's own setting is untouched
+
+
 def test_a_singular_preconditioner_holds_its_null_space():
     # x = x0 + C ξ with C = diag(1, 0): the second coordinate stays at x0 while the first is fitted.
     centre = jnp.asarray([3.0, -2.0])
