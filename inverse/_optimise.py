@@ -145,8 +145,8 @@ def _concurrently(pool, fn, starts: list) -> dict:
     """``{j: fn(j)}`` for the starts ``starts``, each in a thread of ``pool``, every result computed
     (a jitted call returns before its computation ends: the thread waits for it, so that the calls
     overlap). JAX's settings that a ``with`` block sets hold in its own thread only: the caller's
-    precision, default device and matmul precision are set in each thread too, so that a start
-    runs as it would in the caller's thread (in float64 under ``jax.enable_x64(True)``)."""
+    float64 setting, default device and matmul precision are set in each thread too, so that a
+    start runs as it would in the caller's thread (in float64 under ``jax.enable_x64(True)``)."""
     x64, device = jax.config.jax_enable_x64, jax.config.jax_default_device
     precision = jax.config.jax_default_matmul_precision
 
