@@ -127,13 +127,49 @@ def test_deck_sweep_errors_name_the_key_path(changes, message):
         vb.parse_sweep({**SMALL, "sweep": {"severities": [0.3], "locations": [4.0], "girders": [0]}})
 
 
-def test_identify_from_the_command_line_refuses_a_deck_by_name(tmp_path, capsys):
+def test_identify_from_the_command_line_fits_a_decks_girders_in_the_scenarios_lane(tmp_path, capsys, monkeypatch):
+    import dataclasses
+    import inspect
+
     import tomli_w
-    from test_cli import run_cli
+    from test_cli import _fake_identification, run_cli
+
+    import inverse
 
     path = tmp_path / "deck.toml"
     path.write_text(tomli_w.dumps(deck()))
+    sc = vb.parse_scenario(deck())
+    res = sc.run()
+    acc = np.asarray(res.vehicle_acceleration)[:, :2]
     data = tmp_path / "data.csv"
-    data.write_text("time,bounce\n0,0\n0.004,0\n")
-    rc, _, stderr = run_cli(["identify", data, "--scenario", path, "-o", tmp_path / "out.npz"], capsys)
-    assert rc != 0 and "deck.toml: deck: identify from the command line fits a [beam]" in stderr
+    data.write_text("time,bounce,pitch\n" + "".join(f"{t!r},{a!r},{b!r}\n"
+                                                     for t, (a, b) in zip(np.asarray(res.t).tolist(), acc.tolist())))
+    calls = []
+    real = inspect.signature(inverse.identify)
+
+    def fake(*args, **kwargs):
+        real.bind(*args, **kwargs)  # the CLI must call the real signature
+        calls.append((args, kwargs))
+        return dataclasses.replace(_fake_identification(12), n_girders=3, element_length=2.0)
+
+    monkeypatch.setattr(inverse, "identify", fake)
+    out = tmp_path / "id.npz"
+    rc, _, err = run_cli(["identify", data, "--scenario", path, "-o", out, "-q"], capsys)
+    assert rc == 0, err
+    (bridge, vehicle, measurements, road), _ = calls[0]
+    assert isinstance(bridge, vb.Grillage) and np.all(np.asarray(bridge.stiffness_factors) == 1.0)
+    assert isinstance(vehicle, vb.FullCar) and isinstance(road, vb.TwoTrackRoad)
+    assert measurements[0].lane_offset == 0.75 and measurements[0].channels == ("bounce", "pitch")
+    ident = inverse.load_identification(out)
+    assert ident.n_girders == 3
+    # The truth kept: the scenario's girder elements (its transverse members are not identified).
+    np.testing.assert_array_equal(ident.true_factors, np.asarray(sc.beam.stiffness_factors)[:12])
+    assert ident.true_factors.min() == pytest.approx(0.7)
+    fig = tmp_path / "id.png"
+    rc, _, err = run_cli(["plot", out, "-o", fig, "--dpi", "40"], capsys)
+    assert rc == 0 and fig.read_bytes()[:4] == b"\x89PNG", err
+    # A record from another lane is refused by name.
+    other = tmp_path / "other.npz"
+    inverse.Measurement(10.0, 4e-3, acc, ("bounce", "pitch"), None, lane_offset=-0.75).save_npz(other)
+    rc, _, err = run_cli(["identify", other, "--scenario", path, "-o", tmp_path / "o.npz", "-q"], capsys)
+    assert rc == 2 and "lane_offset: the record holds -0.75 m, the scenario 0.75 m" in err, err

@@ -8,6 +8,7 @@ Python traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import warnings
@@ -145,11 +146,13 @@ def _identify_parser(sub) -> None:
     """``vbijax identify``: measured accelerations and the model's scenario."""
     ide = sub.add_parser(
         "identify", help="identify the bridge's stiffness factors from measured vehicle accelerations",
-        description="Fit the EI factors of the scenario's beam (its healthy state; a damage in the scenario is kept "
-                    "as the truth to compare with) to the vehicle accelerations in DATA (CSV: a time column in s "
-                    "and one column per vehicle DOF, m/s² or rad/s², t = 0 when the first axle is at the left "
-                    "support; or an NPZ from inverse.Measurement.save_npz) with inverse.identify, and write the "
-                    "identified factors, their interval and the zones to RESULT (.npz).",
+        description="Fit the EI factors of the scenario's beam, or of its deck's girder elements (its healthy "
+                    "state; a damage in the scenario is kept as the truth to compare with), to the vehicle "
+                    "accelerations in DATA (CSV: a time column in s and one column per vehicle DOF, m/s² or "
+                    "rad/s², t = 0 when the first axle is at the left support; or an NPZ from "
+                    "inverse.Measurement.save_npz) with inverse.identify, and write the identified factors, their "
+                    "interval and the zones to RESULT (.npz). On a deck the pass runs in the scenario's "
+                    "lane_offset.",
         epilog=_EPILOG_SCENARIO)
     ide.add_argument("data", type=Path, metavar="DATA.csv", help="measured accelerations (.csv or .npz)")
     ide.add_argument("--scenario", type=Path, required=True, metavar="SCENARIO.toml",
@@ -349,9 +352,6 @@ def _identify(args) -> None:
 
     scenario = load_scenario(args.scenario)
     src = f"{args.scenario}: "
-    if "deck" in scenario.config:
-        raise _UserError(f"{src}deck: identify from the command line fits a [beam]; identify a deck in Python "
-                         "(inverse.identify with one inverse.Measurement per pass, each with its lane_offset)")
     if scenario.speed is None:
         raise _UserError(f"{src}vehicle: identify takes one [vehicle] table, not [[vehicle]]")
     if scenario.acceleration != 0.0:
@@ -373,16 +373,19 @@ def _identify(args) -> None:
     else:
         measurement = inverse.load_csv(args.data, speed, time_column=args.time_column, channels=args.channels,
                                        vehicle=scenario.vehicle)
+    measurement = _in_lane(measurement, scenario, args.data)
     beam = scenario.beam
-    truth = np.asarray(beam.stiffness_factors, float)
-    healthy = beam.with_stiffness_factors(np.ones(beam.n_elements))
+    # The damage field: a beam's elements, or a deck's girder elements (its first members, girder by girder).
+    n_field = beam.n_elements * getattr(beam, "n_girders", 1)
+    truth = np.asarray(beam.stiffness_factors, float)[:n_field]
+    healthy = beam.with_stiffness_factors(np.ones(np.size(beam.stiffness_factors)))
     options = {
         "dt": args.dt, "n_modes": scenario.n_modes if args.n_modes is None else args.n_modes, "misfit": args.misfit,
         "band": list(args.band) if args.band else None, "optimizer": args.optimizer, "max_iter": args.max_iter,
         "n_starts": args.n_starts, "threshold": args.threshold, "level": args.level,
         "uncertainty": not args.no_uncertainty, "vehicle_estimate": args.estimate_vehicle, "speed": speed,
     }
-    _progress(args, f"identifying {beam.n_elements} stiffness factors from {measurement.n_samples} samples of "
+    _progress(args, f"identifying {n_field} stiffness factors from {measurement.n_samples} samples of "
                     f"{measurement.n_channels} channels ...")
     with warnings.catch_warnings():
         # Printed below as plain lines, once each, rather than as Python warnings with source lines.
@@ -397,6 +400,17 @@ def _identify(args) -> None:
     for finding in ident.warnings:
         print(f"warning: {finding}", file=sys.stderr)
     _progress(args, f"wrote {out}")
+
+
+def _in_lane(measurement, scenario, data):
+    """The record in the scenario's lane on a deck (a record's own lane offset, from an NPZ, must agree)."""
+    if "deck" not in scenario.config:
+        return measurement
+    lane = float(scenario.lane_offset or 0.0)
+    if measurement.lane_offset not in (0.0, lane):
+        raise _UserError(f"{data}: lane_offset: the record holds {measurement.lane_offset:g} m, the scenario "
+                         f"{lane:g} m; one pass has one lane")
+    return dataclasses.replace(measurement, lane_offset=lane)
 
 
 def _run_identify(inverse, args, healthy, scenario, measurement, options):
