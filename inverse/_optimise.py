@@ -66,7 +66,9 @@ class Optimiser:
     ``patience`` iterations, continued at that pace, could make up in the
     iterations left (it cannot win unless it speeds up); a stopped start
     costs nothing more. ``n_starts``: how many starts ``inverse.fit`` runs
-    together (near-healthy, then single bumps spread over the span).
+    together (near-healthy, then single bumps spread over the span), each in
+    a thread of its own: on the 2-core benchmark machine an iteration of
+    three starts of the campaign's objective took about 1.8× one start's.
     """
 
     method: str = "lbfgs"
