@@ -114,8 +114,8 @@ def deck_weights(xs: Float[ArrayLike, " n_x"], ys: Float[ArrayLike, " n_y"], x: 
         hx = hermite(xi, a)
         # The twists' slopes at the cell's two stations: the same stations and weights on every line
         # (a single line has no twist to read).
-        ends = [(column, *twist_slope_rule(xs, station)) for station, column in ((i, 1), (i + 1, 3))
-                if ys.shape[0] > 1]
+        ends = ([(column, *twist_slope_rule(xs, station)) for station, column in ((i, 1), (i + 1, 3))]
+                if ys.shape[0] > 1 else [])
     index, weight = [], []
     for line, w_line, w_twist in zip(lines, across, twists):
         left, right = line * n_x + i, line * n_x + i + 1
