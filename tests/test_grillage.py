@@ -161,6 +161,8 @@ def test_damage_lowers_frequencies_and_its_gradient_is_right():
     g = _deck(cross_spacing=6.0)
     f = g.zone_factors(4, 10.0, 12.5, 0.3)
     assert f.shape == (g.n_members,)
+    # The girders' elements come first, girder by girder: the last girder's end at n_girder_members.
+    assert g.n_girder_members == 5 * 30 and g.n_members == g.n_girder_members + 4 * len(g.cross_stations)
     girder = np.asarray(f[4 * 30:5 * 30])
     np.testing.assert_allclose(girder[10:12], 0.7)
     np.testing.assert_allclose(girder[12], 1 - 0.3 * 0.5)

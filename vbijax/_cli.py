@@ -348,6 +348,7 @@ def _identify(args) -> None:
 
     import inverse
 
+    from ._grillage import Grillage
     from ._scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -376,7 +377,7 @@ def _identify(args) -> None:
     measurement = _in_lane(measurement, scenario, args.data)
     beam = scenario.beam
     # The damage field: a beam's elements, or a deck's girder elements (its first members, girder by girder).
-    n_field = beam.n_elements * getattr(beam, "n_girders", 1)
+    n_field = beam.n_girder_members if isinstance(beam, Grillage) else beam.n_elements
     truth = np.asarray(beam.stiffness_factors, float)[:n_field]
     healthy = beam.with_stiffness_factors(np.ones(np.size(beam.stiffness_factors)))
     options = {

@@ -269,7 +269,13 @@ class Grillage:
     # ------------------------------------------------------------- geometry
     @property
     def n_members(self) -> int:
-        return self.n_girders * self.n_elements + len(self.cross_stations) * (self.n_girders - 1)
+        return self.n_girder_members + len(self.cross_stations) * (self.n_girders - 1)
+
+    @property
+    def n_girder_members(self) -> int:
+        """The girders' elements, ``n_girders·n_elements``: the first members, girder by girder (then the
+        transverse members)."""
+        return self.n_girders * self.n_elements
 
     @property
     def n_nodes(self) -> int:
@@ -317,7 +323,7 @@ class Grillage:
     def _member_matrices(self, flexural_rigidity=None):
         """(n_members, 6, 6) member stiffness and mass; EI defaults to the damaged one."""
         ei = self.flexural_rigidity * self.stiffness_factors if flexural_rigidity is None else flexural_rigidity
-        n_g = self.n_girders * self.n_elements
+        n_g = self.n_girder_members
         spacing = jnp.diff(self.girder_y)
         le = jnp.concatenate([jnp.full((n_g,), self.element_length),
                               jnp.tile(spacing, len(self.cross_stations))]).astype(ei.dtype)
