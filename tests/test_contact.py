@@ -68,3 +68,24 @@ def test_gradient_through_lift_off_is_finite(qc_beam):
     # is only as smooth as the softplus of width ℓ = 1e-5 m: its truncation bound is 1e-4 of the
     # derivative, and the check allows it up to 1e-3.
     assert_directional_derivative(g, jax.jit(loss), 2.0e5, 1.0, 1.0e2, sharpness=1e-3)
+
+
+@pytest.mark.parametrize("m", [2, 3, 4, 6, 8, 9])
+def test_contact_system_solve_matches_lapack(m):
+    # The per-step contact system I + D S (D ≥ 0 diagonal, S positive semi-definite), batch axes last,
+    # a batch shared by the matrix or by the right-hand side alone. Elimination without pivoting is
+    # backward stable here (pivots ≥ 1), so the error is O(m·ε·cond(A)).
+    from vbijax._small import solve_small
+
+    rng = np.random.default_rng(m)
+    g = rng.normal(size=(m, m, 5))
+    a = np.eye(m)[:, :, None] + rng.uniform(0.0, 3.0, (m, 1, 5)) * np.einsum("ikb,jkb->ijb", g, g)
+    b = rng.normal(size=(m, 5))
+    for a_k, b_k, batch in ((a, b, 5), (a[:, :, 0], b, 5), (a, b[:, 0], 5), (a[:, :, 0], b[:, 0], 0)):
+        x = np.asarray(solve_small(jnp.asarray(a_k), jnp.asarray(b_k))).reshape(m, -1)
+        for k in range(max(batch, 1)):
+            a_one = a_k[:, :, k] if a_k.ndim == 3 else a_k
+            b_one = b_k[:, k] if b_k.ndim == 2 else b_k
+            ref = np.linalg.solve(a_one, b_one)
+            tol = 10 * m * np.finfo(float).eps * np.linalg.cond(a_one)
+            assert np.max(np.abs(x[:, k] - ref)) <= tol * np.max(np.abs(ref))
