@@ -31,6 +31,11 @@ from ._uncertainty import gauss_newton, inverse_sqrt
 #: Elements added on each side of a found zone before its refit (the sparse fit tends to
 #: concentrate a zone's loss on its core).
 REFIT_MARGIN = 2
+#: The refit releases elements whose sparse-fit loss exceeds this fraction of the zone
+#: threshold: the sparsity prior can shrink a real zone's loss below the threshold (near a
+#: support, where the data say little), and a zone left shrunk keeps the prior's narrow
+#: intervals around a wrong, near-healthy estimate.
+RELEASE_FRACTION = 0.5
 #: Loss (1 − f) of the near-healthy start: at exactly zero loss the softplus map of the
 #: factors is flat and the first gradient would barely move the damage.
 START_LOSS = 0.01
@@ -181,10 +186,12 @@ def fit(problem: Problem, optimiser: Optimiser | None = None, *, start: Fit | No
 
 
 def released_elements(problem: Problem, free: dict, threshold: float) -> Bool[np.ndarray, " n_elements"] | None:
-    """(n_elements,) bool: elements of the zones found at ``free``, each widened by ``REFIT_MARGIN``.
+    """(n_elements,) bool: the elements a refit releases from the sparsity weight.
 
-    ``None`` when the regularisation has no sparsity weight or no element's
-    loss exceeds ``threshold``: there is nothing to refit.
+    Those whose loss at ``free`` exceeds ``RELEASE_FRACTION`` × ``threshold``
+    (the zone threshold), each run widened by ``REFIT_MARGIN`` elements along
+    its line. ``None`` when the regularisation has no sparsity weight or no
+    element's loss exceeds that: there is nothing to refit.
     """
     if problem.sparsity is None or not np.any(np.asarray(problem.sparsity) > 0):
         return None
@@ -193,7 +200,7 @@ def released_elements(problem: Problem, free: dict, threshold: float) -> Bool[np
     out = np.zeros(lines.shape, bool)  # zones along each line (a grillage's girders)
     for row, factors in zip(out, lines):
         # On a unit element length the zones' ends are element indices.
-        for a, b, _ in find_zones(factors, float(n), threshold):
+        for a, b, _ in find_zones(factors, float(n), RELEASE_FRACTION * threshold):
             row[max(round(a) - REFIT_MARGIN, 0): min(round(b) + REFIT_MARGIN, n)] = True
     return out.ravel() if out.any() else None
 
@@ -202,8 +209,9 @@ def refit_zones(problem: Problem, result: Fit, threshold: float = 0.05, *,
                 progress: bool = True) -> tuple[Problem, Fit]:
     """Refit with the sparsity weight lifted on the zones ``result`` found: ``(problem, fit)``.
 
-    The sparse fit locates the zones (losses above ``threshold``, each
-    widened by ``REFIT_MARGIN`` elements); the refit sizes their losses
+    The sparse fit locates the zones (losses above ``RELEASE_FRACTION`` ×
+    ``threshold``, each widened by ``REFIT_MARGIN`` elements: a zone the
+    prior shrank below the threshold is sized too); the refit sizes their losses
     from the data without the prior's shrinkage, a relaxed two-stage
     estimate; the weight stays elsewhere. Every start goes on from its
     optimum, so the refit runs the same compiled step. Returns the problem

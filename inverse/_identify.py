@@ -72,8 +72,8 @@ def identify(
     contact), ``misfit`` and ``optimiser`` (``inverse.Optimiser``, with the
     number of starts), ``discrepancy`` (``inverse.Discrepancy``: the model
     discrepancy estimated where the noise does not explain the residuals;
-    ``None`` for a likelihood of the noise alone). ``threshold``: EI loss that defines a zone (for the
-    refit and ``Identification.zones``). ``level``: level of the Laplace
+    ``None`` for a likelihood of the noise alone). ``threshold``: EI loss that defines a zone
+    (``Identification.zones``; the refit releases losses above half of it). ``level``: level of the Laplace
     intervals, ``None`` for none. ``calibrate``: with vehicle or road
     unknowns, fit them alone first (``inverse.calibrate``). ``refit``: refit
     the zones found without their sparsity weight (``inverse.refit_zones``).

@@ -22,6 +22,13 @@ def test_refit_releases_the_found_zones_widened_by_the_margin():
     np.testing.assert_array_equal(np.flatnonzero(released), [1, 2, 3, 4, 5, 6, 7, 8, 9])
     assert released_elements(problem(0.0), f, threshold=0.05) is None  # no sparsity weight: nothing to refit
     assert released_elements(problem(50.0), np.ones(10), threshold=0.05) is None  # no zone
+    # A loss the prior shrank below the zone threshold is released from half of it on, not below.
+    shrunk = np.ones(10)
+    shrunk[5] = 1.0 - 0.6 * 0.05
+    np.testing.assert_array_equal(np.flatnonzero(released_elements(problem(50.0), shrunk, threshold=0.05)),
+                                  [3, 4, 5, 6, 7])
+    shrunk[5] = 1.0 - 0.4 * 0.05
+    assert released_elements(problem(50.0), shrunk, threshold=0.05) is None
     # Two girders of a grillage: each zone widens along its own girder, never into the next one.
     two = np.ones(20)
     two[9], two[10] = 0.7, 0.7
